@@ -1,0 +1,20 @@
+#pragma once
+// A wall controller sets wall velocities from the loads of the last contact
+// pass (servo walls, flexible boundaries, strain-controlled platens).
+#include "contact/walls.hpp"
+#include "core/types.hpp"
+#include "particles/particle_store.hpp"
+
+namespace flexdem {
+
+template <int Dim>
+class WallController {
+ public:
+  virtual ~WallController() = default;
+  /// Called after the force pass: read loads, set plane and node velocities.
+  virtual void control(Walls<Dim>& walls, const ParticleStore<Dim>& particles, const StepContext& ctx) = 0;
+  /// Called after the walls moved (e.g. the protruding-node check).
+  virtual void after_move(Walls<Dim>& /*walls*/, const StepContext& /*ctx*/) {}
+};
+
+}  // namespace flexdem

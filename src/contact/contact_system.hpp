@@ -1,0 +1,127 @@
+#pragma once
+// Broad phase (cell grid + Verlet skin), contact lists with their history, and
+// the force pass for particle-particle and particle-wall contacts.
+//
+// Lists are rebuilt only when the skin is used up: some particle moved more
+// than half the skin, or particle plus wall motion exceeds it, or the walls
+// changed topology. History is keyed by particle identity (and piece id), so
+// it survives rebuilds and reordering of the particle store.
+#include <cstdint>
+#include <vector>
+
+#include "contact/cell_grid.hpp"
+#include "contact/contact_law.hpp"
+#include "contact/geometry.hpp"
+#include "contact/walls.hpp"
+#include "core/types.hpp"
+#include "particles/particle_store.hpp"
+
+namespace flexdem {
+
+struct ContactSettings {
+  double skin = 0.0;                  // [m] Verlet skin; 0: derived (0.2 rmin... set by the engine)
+  ContactParams particle;             // particle-particle
+  std::vector<ContactParams> wall{ContactParams{}};  // particle-wall, indexed by Piece::material
+};
+
+/// Counts and sums of the last force pass.
+struct ContactStats {
+  std::size_t particle_contacts = 0;   // touching particle-particle contacts
+  std::size_t wall_contacts = 0;       // touching particle-wall contacts (shared features once)
+  std::size_t sliding = 0;             // contacts at the Coulomb limit
+  double contact_force_sum = 0.0;      // [N] sum of |F| over touching contacts
+  std::size_t rebuilds = 0;            // broad-phase rebuilds since the start
+};
+
+template <int Dim>
+class ContactSystem {
+ public:
+  using V = Vec<Dim>;
+
+  explicit ContactSystem(ContactSettings settings) : settings_(std::move(settings)) {}
+
+  /// Rebuilds the lists if the skin is used up. Returns true when it rebuilt.
+  bool update(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// Forces and moments of all touching contacts added to the particles,
+  /// and the per-piece loads of the walls (cleared first).
+  void compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
+
+  void request_rebuild() { stale_ = true; }
+  const ContactStats& stats() const { return stats_; }
+  const ContactSettings& settings() const { return settings_; }
+  ContactSettings& settings() { return settings_; }
+  double skin() const { return settings_.skin; }
+
+  /// Candidate particle pairs currently listed (touching or within the skin).
+  std::size_t candidate_pairs() const { return pair_j_.size(); }
+
+  /// Visits every touching particle-particle contact: f(slot_i, slot_j, normal_force, history).
+  template <class F>
+  void for_each_particle_contact(const ParticleStore<Dim>& p, F&& f) const {
+    for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
+      for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e)
+        if (pair_fn_[e] > 0.0) f(i, pair_j_[e], pair_fn_[e], pair_hist_[e]);
+    (void)p;
+  }
+  /// Visits every touching particle-wall contact: f(slot, piece, contact_point, normal_force).
+  template <class F>
+  void for_each_wall_contact(F&& f) const {
+    for (std::size_t i = 0; i + 1 < wall_start_.size(); ++i)
+      for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e)
+        if (wall_fn_[e] > 0.0) f(i, wall_piece_[e], wall_point_[e], wall_fn_[e]);
+  }
+  /// Contact history of the particle pair with these ids, or nullptr when not listed.
+  const ContactHistory<Dim>* find_history(const ParticleStore<Dim>& p, ParticleId a, ParticleId b) const;
+
+  /// Stored state for checkpoints: the lists with their history.
+  struct Saved {
+    std::vector<ParticleId> pair_a, pair_b;
+    std::vector<ContactHistory<Dim>> pair_hist;
+    std::vector<ParticleId> wall_particle;
+    std::vector<PieceId> wall_piece;
+    std::vector<ContactHistory<Dim>> wall_hist;
+  };
+  Saved save(const ParticleStore<Dim>& p) const;
+  /// Restores history; the lists are rebuilt on the next update().
+  void restore(Saved s) {
+    restored_ = std::move(s);
+    has_restored_ = true;
+    stale_ = true;
+  }
+
+ private:
+  void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  void particle_pass(ParticleStore<Dim>& particles, double dt);
+  void wall_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, double dt);
+
+  ContactSettings settings_;
+  ContactStats stats_;
+  CellGrid<Dim> grid_;
+  bool stale_ = true;
+
+  // Particle pairs, CSR by the slot of the owner (the lower id of the two).
+  std::vector<std::uint32_t> pair_start_;
+  std::vector<std::uint32_t> pair_j_;
+  std::vector<ContactHistory<Dim>> pair_hist_;
+  std::vector<double> pair_fn_;             // normal force of the last pass, 0: not touching
+  std::vector<std::pair<ParticleId, ParticleId>> pair_ids_;  // identities, for history transfer
+
+  // Particle-wall candidates, CSR by particle slot, rows sorted by piece id.
+  std::vector<std::uint32_t> wall_start_;
+  std::vector<PieceId> wall_piece_;
+  std::vector<ContactHistory<Dim>> wall_hist_;
+  std::vector<double> wall_fn_;
+  std::vector<V> wall_point_;
+  std::vector<ParticleId> wall_ids_;
+
+  std::vector<V> pos_at_build_;
+  std::uint64_t walls_version_ = ~std::uint64_t{0};
+
+  Saved restored_;
+  bool has_restored_ = false;
+};
+
+extern template class ContactSystem<2>;
+extern template class ContactSystem<3>;
+
+}  // namespace flexdem

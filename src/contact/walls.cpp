@@ -1,0 +1,103 @@
+#include "contact/walls.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace flexdem {
+
+template <int Dim>
+PieceId Walls<Dim>::add_plane(const Plane<Dim>& plane, std::uint16_t group, std::uint16_t material) {
+  Plane<Dim> p = plane;
+  p.normal = p.normal / norm(p.normal);
+  planes_.push_back(p);
+  Piece<Dim> piece;
+  piece.kind = PieceKind::Plane;
+  piece.plane = static_cast<std::uint32_t>(planes_.size() - 1);
+  piece.group = group;
+  piece.material = material;
+  pieces_.push_back(piece);
+  loads_.push_back({});
+  touch();
+  return static_cast<PieceId>(pieces_.size() - 1);
+}
+
+template <int Dim>
+NodeId Walls<Dim>::add_node(const V& position) {
+  node_pos_.push_back(position);
+  node_vel_.push_back(V{});
+  touch();
+  return static_cast<NodeId>(node_pos_.size() - 1);
+}
+
+template <int Dim>
+PieceId Walls<Dim>::add_piece(std::array<NodeId, Dim> nodes, std::uint16_t group, std::uint16_t material) {
+  Piece<Dim> piece;
+  piece.kind = Dim == 2 ? PieceKind::Segment : PieceKind::Triangle;
+  for (int i = 0; i < Dim; ++i) piece.nodes[i] = nodes[i];
+  piece.group = group;
+  piece.material = material;
+  pieces_.push_back(piece);
+  loads_.push_back({});
+  touch();
+  return static_cast<PieceId>(pieces_.size() - 1);
+}
+
+template <int Dim>
+void Walls<Dim>::retire(PieceId p) {
+  pieces_[p].active = false;
+  loads_[p] = {};
+  touch();
+}
+
+template <int Dim>
+void Walls<Dim>::clear_loads() {
+  std::fill(loads_.begin(), loads_.end(), PieceLoad<Dim>{});
+}
+
+template <int Dim>
+void Walls<Dim>::advance(double dt) {
+  double m2 = 0.0;
+  for (auto& pl : planes_) {
+    pl.point += pl.velocity * dt;
+    m2 = std::max(m2, norm2(pl.velocity));
+  }
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) {
+    node_pos_[n] += node_vel_[n] * dt;
+    m2 = std::max(m2, norm2(node_vel_[n]));
+  }
+  max_motion_ += std::sqrt(m2) * dt;
+}
+
+template <int Dim>
+typename Walls<Dim>::V Walls<Dim>::point_velocity(PieceId p, const V& x) const {
+  const Piece<Dim>& pc = pieces_[p];
+  if (pc.kind == PieceKind::Plane) return planes_[pc.plane].velocity;
+  if constexpr (Dim == 2) {
+    const V& a = node_pos_[pc.nodes[0]];
+    const V& b = node_pos_[pc.nodes[1]];
+    const double len2 = norm2(b - a);
+    double t = len2 > 0.0 ? dot(x - a, b - a) / len2 : 0.0;
+    t = std::clamp(t, 0.0, 1.0);
+    return (1.0 - t) * node_vel_[pc.nodes[0]] + t * node_vel_[pc.nodes[1]];
+  } else {
+    // Barycentric weights of x projected on the triangle, clamped to it.
+    const V& a = node_pos_[pc.nodes[0]];
+    const V& b = node_pos_[pc.nodes[1]];
+    const V& c = node_pos_[pc.nodes[2]];
+    const V v0 = b - a, v1 = c - a, v2 = x - a;
+    const double d00 = dot(v0, v0), d01 = dot(v0, v1), d11 = dot(v1, v1);
+    const double d20 = dot(v2, v0), d21 = dot(v2, v1);
+    const double den = d00 * d11 - d01 * d01;
+    double wb = den != 0.0 ? (d11 * d20 - d01 * d21) / den : 0.0;
+    double wc = den != 0.0 ? (d00 * d21 - d01 * d20) / den : 0.0;
+    wb = std::clamp(wb, 0.0, 1.0);
+    wc = std::clamp(wc, 0.0, 1.0 - wb);
+    const double wa = 1.0 - wb - wc;
+    return wa * node_vel_[pc.nodes[0]] + wb * node_vel_[pc.nodes[1]] + wc * node_vel_[pc.nodes[2]];
+  }
+}
+
+template class Walls<2>;
+template class Walls<3>;
+
+}  // namespace flexdem

@@ -1,0 +1,109 @@
+#pragma once
+// The surfaces particles touch: massless walls made of pieces.
+//
+// - Plane: a point, an inward unit normal (towards the particles) and a
+//   translational velocity; unbounded, or bounded to a rectangle or disc
+//   (platens). One-sided: a centre behind the plane is still pushed out.
+// - Segment (2D) and triangle (3D): pieces over shared nodes. Nodes carry a
+//   velocity set by a boundary controller; a point on a piece moves with the
+//   velocity interpolated from its nodes. Two-sided.
+//
+// Every step the contact pass sums, per piece, the force the particles exert
+// on it, its normal part and the normal stiffness of its contacts: exactly
+// what servo controllers and flexible boundary algorithms read.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/types.hpp"
+#include "core/vec.hpp"
+
+namespace flexdem {
+
+enum class PieceKind : std::uint8_t { Plane, Segment, Triangle };
+enum class PlaneShape : std::uint8_t { Unbounded, Rectangle, Disc };
+
+template <int Dim>
+struct Plane {
+  Vec<Dim> point;
+  Vec<Dim> normal;        // unit, pointing to the side where the particles are
+  Vec<Dim> velocity;      // [m/s]
+  PlaneShape shape = PlaneShape::Unbounded;
+  Vec<Dim> axis_u;        // Rectangle: first in-plane axis (unit); the second is normal x axis_u
+  double half_u = 0.0;    // [m] Rectangle half size along axis_u; Disc: radius
+  double half_v = 0.0;    // [m] Rectangle half size along the second axis
+};
+
+/// Force the particles exert on one piece during the last contact pass.
+template <int Dim>
+struct PieceLoad {
+  Vec<Dim> force;           // [N] total (normal + shear), on the wall
+  double normal_force = 0;  // [N] sum of contact normal force magnitudes
+  double kn_sum = 0;        // [N/m] sum of kn over touching contacts (shared ones split)
+  double contacts = 0;      // number of touching contacts (shared ones split)
+};
+
+template <int Dim>
+struct Piece {
+  PieceKind kind = PieceKind::Plane;
+  std::array<NodeId, 3> nodes{};  // Segment: 2 used, Triangle: 3 (anticlockwise seen from outside)
+  std::uint32_t plane = 0;        // index into planes for PieceKind::Plane
+  std::uint16_t material = 0;     // index of the particle-wall contact parameters
+  std::uint16_t group = 0;        // which wall/boundary the piece belongs to (user tag)
+  bool active = true;             // retired pieces keep their id but take no contacts
+};
+
+template <int Dim>
+class Walls {
+ public:
+  using V = Vec<Dim>;
+
+  PieceId add_plane(const Plane<Dim>& plane, std::uint16_t group = 0, std::uint16_t material = 0);
+  NodeId add_node(const V& position);
+  /// Segment (2D) over two nodes, triangle (3D) over three.
+  PieceId add_piece(std::array<NodeId, Dim> nodes, std::uint16_t group = 0, std::uint16_t material = 0);
+  void retire(PieceId p);
+
+  std::size_t piece_count() const { return pieces_.size(); }
+  std::size_t node_count() const { return node_pos_.size(); }
+  const Piece<Dim>& piece(PieceId p) const { return pieces_[p]; }
+  Plane<Dim>& plane_of(PieceId p) { return planes_[pieces_[p].plane]; }
+  const Plane<Dim>& plane_of(PieceId p) const { return planes_[pieces_[p].plane]; }
+
+  V& node_position(NodeId n) { return node_pos_[n]; }
+  const V& node_position(NodeId n) const { return node_pos_[n]; }
+  V& node_velocity(NodeId n) { return node_vel_[n]; }
+  const V& node_velocity(NodeId n) const { return node_vel_[n]; }
+  const std::vector<V>& node_positions() const { return node_pos_; }
+
+  const PieceLoad<Dim>& load(PieceId p) const { return loads_[p]; }
+  PieceLoad<Dim>& load(PieceId p) { return loads_[p]; }
+  void clear_loads();
+
+  /// Moves planes and nodes with their velocities; remembers how far (for the Verlet skin).
+  void advance(double dt);
+  /// Largest displacement of any plane or node since the last reset_motion().
+  double max_motion() const { return max_motion_; }
+  void reset_motion() { max_motion_ = 0.0; }
+  /// Marks the contact lists stale: topology or a position changed by hand.
+  void touch() { ++version_; }
+  std::uint64_t version() const { return version_; }
+
+  /// Velocity of the point `x` of piece p (interpolated from the nodes).
+  V point_velocity(PieceId p, const V& x) const;
+
+ private:
+  std::vector<Plane<Dim>> planes_;
+  std::vector<Piece<Dim>> pieces_;
+  std::vector<PieceLoad<Dim>> loads_;
+  std::vector<V> node_pos_;
+  std::vector<V> node_vel_;
+  double max_motion_ = 0.0;
+  std::uint64_t version_ = 0;
+};
+
+extern template class Walls<2>;
+extern template class Walls<3>;
+
+}  // namespace flexdem

@@ -1,0 +1,21 @@
+#pragma once
+// Central difference (leapfrog / velocity Verlet) with PFC local damping.
+#include "particles/particle_store.hpp"
+
+namespace flexdem {
+
+template <int Dim>
+struct IntegratorSettings {
+  double local_damping = 0.7;  // [-] alpha: F_d = -alpha |F| sign(v), per component
+  Vec<Dim> gravity{};          // [m/s^2]
+};
+
+/// v(t+dt/2) = v(t-dt/2) + (F + F_d)/m dt, x(t+dt) = x(t) + v(t+dt/2) dt; the same
+/// for spins with the moment and the inertia. Local slots only; fixed ones skip.
+template <int Dim>
+void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt);
+
+extern template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double);
+extern template void advance_particles<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double);
+
+}  // namespace flexdem

@@ -1,0 +1,112 @@
+#pragma once
+// Structure-of-arrays store of the particles of one (sub)domain.
+//
+// Slots [0, n_local) hold the particles this domain integrates; slots
+// [n_local, size) are reserved for ghosts (periodic images or, later, copies
+// owned by a neighbouring MPI rank). The neighbour search runs over all slots;
+// the integrator over the local ones only. Particles are addressed by slot in
+// the hot loops and by ParticleId everywhere that must survive reordering.
+#include <cstddef>
+#include <vector>
+
+#include "core/types.hpp"
+#include "core/vec.hpp"
+
+namespace flexdem {
+
+template <int Dim>
+struct ParticleStore {
+  using V = Vec<Dim>;
+  using R = Rot<Dim>;
+
+  std::vector<ParticleId> id;
+  std::vector<MaterialId> material;
+  std::vector<double> radius;       // [m]
+  std::vector<double> mass;         // [kg] (2D: disk of unit thickness)
+  std::vector<double> inertia;      // [kg m^2] about the centre
+  std::vector<V> position;          // [m]
+  std::vector<V> velocity;          // [m/s], at t - dt/2 between steps
+  std::vector<R> omega;             // [rad/s]
+  std::vector<R> rotation;          // [rad], integrated omega (Figs. 20/24)
+  std::vector<V> reference;         // [m], position at the last displacement reset
+  std::vector<V> force;             // [N]
+  std::vector<R> moment;            // [N m]
+  std::vector<int> fixed;           // 1: not integrated (e.g. held during a test)
+
+  std::size_t n_local = 0;
+
+  std::size_t size() const { return id.size(); }
+
+  /// Appends a local particle at rest; mass and inertia from density.
+  std::size_t add(ParticleId pid, const V& x, double r, double density, MaterialId mat = 0) {
+    const std::size_t slot = size();
+    id.push_back(pid);
+    material.push_back(mat);
+    radius.push_back(r);
+    const double m = particle_mass(r, density);
+    mass.push_back(m);
+    inertia.push_back(particle_inertia(m, r));
+    position.push_back(x);
+    velocity.push_back(V{});
+    omega.push_back(R{});
+    rotation.push_back(R{});
+    reference.push_back(x);
+    force.push_back(V{});
+    moment.push_back(R{});
+    fixed.push_back(0);
+    n_local = size();
+    return slot;
+  }
+
+  /// Disk of unit thickness (1 m) in 2D, solid sphere in 3D.
+  static double particle_mass(double r, double density) {
+    if constexpr (Dim == 2) return density * kPi * r * r;
+    else return density * 4.0 / 3.0 * kPi * r * r * r;
+  }
+  static double particle_inertia(double m, double r) {
+    if constexpr (Dim == 2) return 0.5 * m * r * r;
+    else return 0.4 * m * r * r;
+  }
+  /// Volume (2D: area times the unit thickness) of one particle.
+  static double particle_volume(double r) { return particle_mass(r, 1.0); }
+
+  void clear_forces() {
+    for (std::size_t i = 0; i < size(); ++i) {
+      force[i] = V{};
+      moment[i] = R{};
+    }
+  }
+
+  double max_radius() const {
+    double r = 0.0;
+    for (double ri : radius) r = ri > r ? ri : r;
+    return r;
+  }
+  double min_radius() const {
+    double r = radius.empty() ? 0.0 : radius[0];
+    for (double ri : radius) r = ri < r ? ri : r;
+    return r;
+  }
+
+  /// Moves slot `from` into slot `to` (used by sorting and removal).
+  void copy_slot(std::size_t to, std::size_t from) {
+    id[to] = id[from];
+    material[to] = material[from];
+    radius[to] = radius[from];
+    mass[to] = mass[from];
+    inertia[to] = inertia[from];
+    position[to] = position[from];
+    velocity[to] = velocity[from];
+    omega[to] = omega[from];
+    rotation[to] = rotation[from];
+    reference[to] = reference[from];
+    force[to] = force[from];
+    moment[to] = moment[from];
+    fixed[to] = fixed[from];
+  }
+};
+
+extern template struct ParticleStore<2>;
+extern template struct ParticleStore<3>;
+
+}  // namespace flexdem
