@@ -45,6 +45,7 @@ endif()
 
 add_executable(flexdem src/app/main.cpp)
 target_link_libraries(flexdem PRIVATE flexdem_engine CLI11::CLI11 flexdem_warnings)
+target_compile_definitions(flexdem PRIVATE FLEXDEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(FLEXDEM_BUILD_TESTS)
   enable_testing()

@@ -28,10 +28,10 @@ struct ContactParams {
 /// Relative motion at one contact, seen from body i (j is the other particle or the wall).
 template <int Dim>
 struct ContactKinematics {
-  Vec<Dim> normal;        // unit vector from the centre of i towards the contact
+  Vec<Dim> normal{};        // unit vector from the centre of i towards the contact
   double overlap = 0.0;   // [m], > 0 when touching
-  Vec<Dim> rel_velocity;  // [m/s] velocity of j's contact point minus i's
-  Rot<Dim> rel_omega;     // [rad/s] omega_j - omega_i (wall: -omega_i)
+  Vec<Dim> rel_velocity{};  // [m/s] velocity of j's contact point minus i's
+  Rot<Dim> rel_omega{};     // [rad/s] omega_j - omega_i (wall: -omega_i)
   double rbar = 0.0;      // [m] R1 R2/(R1+R2); particle-wall: R
   double mass_eff = 0.0;  // [kg] m1 m2/(m1+m2); particle-wall: m
 };
@@ -39,14 +39,14 @@ struct ContactKinematics {
 /// What persists between steps for one contact: both stored as acting on i.
 template <int Dim>
 struct ContactHistory {
-  Vec<Dim> shear_force;     // [N]
-  Rot<Dim> rolling_moment;  // [N m]
+  Vec<Dim> shear_force{};     // [N]
+  Rot<Dim> rolling_moment{};  // [N m]
 };
 
 template <int Dim>
 struct ContactForce {
-  Vec<Dim> force;           // [N] total force on i (normal + shear)
-  Rot<Dim> rolling_moment;  // [N m] rolling resistance moment on i (j gets the opposite)
+  Vec<Dim> force{};           // [N] total force on i (normal + shear)
+  Rot<Dim> rolling_moment{};  // [N m] rolling resistance moment on i (j gets the opposite)
   double normal_force = 0;  // [N] magnitude of the normal force, >= 0
   bool sliding = false;     // Coulomb limit reached this step
 };

@@ -167,6 +167,12 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       }
       continue;
     }
+    if (pc.kind == PieceKind::Cylinder) {
+      const Cylinder& cyl = walls.cylinder_of(p);
+      for (std::uint32_t i = 0; i < n; ++i)
+        if (cylinder_distance(cyl, particles.position[i]).distance < particles.radius[i] + skin) near.push_back({i, p});
+      continue;
+    }
     V lo = walls.node_position(pc.nodes[0]), hi = lo;
     for (int k = 1; k < Dim; ++k)
       for (int d = 0; d < Dim; ++d) {
@@ -278,6 +284,11 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.cp.point = x - pd.distance * pl.normal;
         c.distance = pd.distance;  // signed: a centre behind the plane is pushed back out
         c.touching = pd.inside && pd.distance < r;
+      } else if (W.piece(p).kind == PieceKind::Cylinder) {
+        const auto cd = cylinder_distance(W.cylinder_of(p), x);
+        c.cp.point = x + cd.distance * cd.outward;
+        c.distance = cd.distance;  // signed, like a plane
+        c.touching = cd.distance < r;
       } else {
         c.cp = closest_on_piece(W, p, x);
         c.distance = std::sqrt(c.cp.distance2);
@@ -289,7 +300,8 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // feature wins; otherwise the feature's contact counts once, its load split.
     auto holds = [&](const Candidate& c, const Feature& f) {
       const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
-      return pc.kind != PieceKind::Plane && piece_has_feature(pc.nodes, Dim, f);
+      const bool meshed = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
+      return meshed && piece_has_feature(pc.nodes, Dim, f);
     };
     for (Candidate& ca : cand) {
       if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
@@ -324,6 +336,9 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       if (pc.kind == PieceKind::Plane) {
         nrm = -W.plane_of(p).normal;
         vwall = W.plane_of(p).velocity;
+      } else if (pc.kind == PieceKind::Cylinder) {
+        nrm = cylinder_distance(W.cylinder_of(p), x).outward;
+        vwall = W.cylinder_of(p).radial_velocity * nrm;
       } else {
         nrm = (c.cp.point - x) / c.distance;
         vwall = V{};

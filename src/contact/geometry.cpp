@@ -98,6 +98,18 @@ PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p) {
 }
 
 template <int Dim>
+CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p) {
+  CylinderDistance<Dim> out;
+  Vec<Dim> radial = p;
+  radial[Dim - 1] = 0.0;
+  const double rh = norm(radial);
+  out.distance = c.radius - rh;
+  if (rh > 0.0) out.outward = radial / rh;
+  else out.outward[0] = 1.0;
+  return out;
+}
+
+template <int Dim>
 ClosestPoint<Dim> closest_on_piece(const Walls<Dim>& walls, PieceId id, const Vec<Dim>& p) {
   const Piece<Dim>& pc = walls.piece(id);
   if (pc.kind == PieceKind::Plane) {
@@ -106,6 +118,13 @@ ClosestPoint<Dim> closest_on_piece(const Walls<Dim>& walls, PieceId id, const Ve
     ClosestPoint<Dim> out;
     out.point = p - pd.distance * pl.normal;
     out.distance2 = pd.distance * pd.distance;
+    return out;
+  }
+  if (pc.kind == PieceKind::Cylinder) {
+    const auto cd = cylinder_distance(walls.cylinder_of(id), p);
+    ClosestPoint<Dim> out;
+    out.point = p + cd.distance * cd.outward;
+    out.distance2 = cd.distance * cd.distance;
     return out;
   }
   if constexpr (Dim == 2) {
@@ -121,6 +140,8 @@ template ClosestPoint<2> closest_on_segment<2>(const Vec2&, const Vec2&, const V
 template ClosestPoint<3> closest_on_segment<3>(const Vec3&, const Vec3&, const Vec3&, NodeId, NodeId);
 template PlaneDistance<2> plane_distance<2>(const Plane<2>&, const Vec2&);
 template PlaneDistance<3> plane_distance<3>(const Plane<3>&, const Vec3&);
+template CylinderDistance<2> cylinder_distance<2>(const Cylinder&, const Vec2&);
+template CylinderDistance<3> cylinder_distance<3>(const Cylinder&, const Vec3&);
 template ClosestPoint<2> closest_on_piece<2>(const Walls<2>&, PieceId, const Vec2&);
 template ClosestPoint<3> closest_on_piece<3>(const Walls<3>&, PieceId, const Vec3&);
 

@@ -21,7 +21,7 @@ struct Feature {
 
 template <int Dim>
 struct ClosestPoint {
-  Vec<Dim> point;
+  Vec<Dim> point{};
   double distance2 = 0.0;  // squared distance from the query centre
   Feature feature;
   std::array<double, 3> weights{};  // barycentric weights of the nodes (segment: 2)
@@ -45,6 +45,16 @@ struct PlaneDistance {
 };
 template <int Dim>
 PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p);
+
+/// Distance of p from the inner surface of a cylinder (> 0 inside) and the
+/// unit outward radial direction (towards the wall).
+template <int Dim>
+struct CylinderDistance {
+  double distance = 0.0;
+  Vec<Dim> outward{};
+};
+template <int Dim>
+CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p);
 
 /// The piece's closest point to p (planes: the foot of p).
 template <int Dim>

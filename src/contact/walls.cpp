@@ -22,6 +22,20 @@ PieceId Walls<Dim>::add_plane(const Plane<Dim>& plane, std::uint16_t group, std:
 }
 
 template <int Dim>
+PieceId Walls<Dim>::add_cylinder(const Cylinder& c, std::uint16_t group, std::uint16_t material) {
+  cylinders_.push_back(c);
+  Piece<Dim> piece;
+  piece.kind = PieceKind::Cylinder;
+  piece.plane = static_cast<std::uint32_t>(cylinders_.size() - 1);
+  piece.group = group;
+  piece.material = material;
+  pieces_.push_back(piece);
+  loads_.push_back({});
+  touch();
+  return static_cast<PieceId>(pieces_.size() - 1);
+}
+
+template <int Dim>
 NodeId Walls<Dim>::add_node(const V& position) {
   node_pos_.push_back(position);
   node_vel_.push_back(V{});
@@ -61,6 +75,10 @@ void Walls<Dim>::advance(double dt) {
     pl.point += pl.velocity * dt;
     m2 = std::max(m2, norm2(pl.velocity));
   }
+  for (auto& c : cylinders_) {
+    c.radius += c.radial_velocity * dt;
+    m2 = std::max(m2, c.radial_velocity * c.radial_velocity);
+  }
   for (std::size_t n = 0; n < node_pos_.size(); ++n) {
     node_pos_[n] += node_vel_[n] * dt;
     m2 = std::max(m2, norm2(node_vel_[n]));
@@ -72,6 +90,12 @@ template <int Dim>
 typename Walls<Dim>::V Walls<Dim>::point_velocity(PieceId p, const V& x) const {
   const Piece<Dim>& pc = pieces_[p];
   if (pc.kind == PieceKind::Plane) return planes_[pc.plane].velocity;
+  if (pc.kind == PieceKind::Cylinder) {
+    V radial = x;
+    radial[Dim - 1] = 0.0;
+    const double rh = norm(radial);
+    return rh > 0.0 ? radial * (cylinders_[pc.plane].radial_velocity / rh) : V{};
+  }
   if constexpr (Dim == 2) {
     const V& a = node_pos_[pc.nodes[0]];
     const V& b = node_pos_[pc.nodes[1]];

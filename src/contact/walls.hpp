@@ -21,24 +21,32 @@
 
 namespace flexdem {
 
-enum class PieceKind : std::uint8_t { Plane, Segment, Triangle };
+enum class PieceKind : std::uint8_t { Plane, Segment, Triangle, Cylinder };
 enum class PlaneShape : std::uint8_t { Unbounded, Rectangle, Disc };
 
 template <int Dim>
 struct Plane {
-  Vec<Dim> point;
-  Vec<Dim> normal;        // unit, pointing to the side where the particles are
-  Vec<Dim> velocity;      // [m/s]
+  Vec<Dim> point{};
+  Vec<Dim> normal{};        // unit, pointing to the side where the particles are
+  Vec<Dim> velocity{};      // [m/s]
   PlaneShape shape = PlaneShape::Unbounded;
-  Vec<Dim> axis_u;        // Rectangle: first in-plane axis (unit); the second is normal x axis_u
+  Vec<Dim> axis_u{};        // Rectangle: first in-plane axis (unit); the second is normal x axis_u
   double half_u = 0.0;    // [m] Rectangle half size along axis_u; Disc: radius
   double half_v = 0.0;    // [m] Rectangle half size along the second axis
+};
+
+/// Inner surface of a rigid cylinder about the axial direction (the last
+/// coordinate) through the origin; particles inside. 3D: the rigid lateral
+/// boundary of the triaxial test; its radius is servo-controlled.
+struct Cylinder {
+  double radius = 0.0;           // [m]
+  double radial_velocity = 0.0;  // [m/s] > 0 expands
 };
 
 /// Force the particles exert on one piece during the last contact pass.
 template <int Dim>
 struct PieceLoad {
-  Vec<Dim> force;           // [N] total (normal + shear), on the wall
+  Vec<Dim> force{};           // [N] total (normal + shear), on the wall
   double normal_force = 0;  // [N] sum of contact normal force magnitudes
   double kn_sum = 0;        // [N/m] sum of kn over touching contacts (shared ones split)
   double contacts = 0;      // number of touching contacts (shared ones split)
@@ -48,7 +56,7 @@ template <int Dim>
 struct Piece {
   PieceKind kind = PieceKind::Plane;
   std::array<NodeId, 3> nodes{};  // Segment: 2 used, Triangle: 3 (anticlockwise seen from outside)
-  std::uint32_t plane = 0;        // index into planes for PieceKind::Plane
+  std::uint32_t plane = 0;        // index into planes (Plane) or cylinders (Cylinder)
   std::uint16_t material = 0;     // index of the particle-wall contact parameters
   std::uint16_t group = 0;        // which wall/boundary the piece belongs to (user tag)
   bool active = true;             // retired pieces keep their id but take no contacts
@@ -60,6 +68,7 @@ class Walls {
   using V = Vec<Dim>;
 
   PieceId add_plane(const Plane<Dim>& plane, std::uint16_t group = 0, std::uint16_t material = 0);
+  PieceId add_cylinder(const Cylinder& c, std::uint16_t group = 0, std::uint16_t material = 0);
   NodeId add_node(const V& position);
   /// Segment (2D) over two nodes, triangle (3D) over three.
   PieceId add_piece(std::array<NodeId, Dim> nodes, std::uint16_t group = 0, std::uint16_t material = 0);
@@ -71,6 +80,15 @@ class Walls {
   Plane<Dim>& plane_of(PieceId p) { return planes_[pieces_[p].plane]; }
   const Plane<Dim>& plane_of(PieceId p) const { return planes_[pieces_[p].plane]; }
 
+  Cylinder& cylinder_of(PieceId p) { return cylinders_[pieces_[p].plane]; }
+  const Cylinder& cylinder_of(PieceId p) const { return cylinders_[pieces_[p].plane]; }
+
+  /// Moves a node by hand (vertex reset, protruding node): counted for the skin.
+  void set_node_position(NodeId n, const V& x) {
+    const double d = norm(x - node_pos_[n]);
+    max_motion_ = max_motion_ > d ? max_motion_ : d;
+    node_pos_[n] = x;
+  }
   V& node_position(NodeId n) { return node_pos_[n]; }
   const V& node_position(NodeId n) const { return node_pos_[n]; }
   V& node_velocity(NodeId n) { return node_vel_[n]; }
@@ -95,6 +113,7 @@ class Walls {
 
  private:
   std::vector<Plane<Dim>> planes_;
+  std::vector<Cylinder> cylinders_;
   std::vector<Piece<Dim>> pieces_;
   std::vector<PieceLoad<Dim>> loads_;
   std::vector<V> node_pos_;

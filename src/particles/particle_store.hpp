@@ -7,6 +7,7 @@
 // the integrator over the local ones only. Particles are addressed by slot in
 // the hot loops and by ParticleId everywhere that must survive reordering.
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 #include "core/types.hpp"
@@ -86,6 +87,23 @@ struct ParticleStore {
     double r = radius.empty() ? 0.0 : radius[0];
     for (double ri : radius) r = ri < r ? ri : r;
     return r;
+  }
+
+  /// Exchanges two slots (spatial sorting); identities travel with the particles.
+  void swap_slots(std::size_t a, std::size_t b) {
+    std::swap(id[a], id[b]);
+    std::swap(material[a], material[b]);
+    std::swap(radius[a], radius[b]);
+    std::swap(mass[a], mass[b]);
+    std::swap(inertia[a], inertia[b]);
+    std::swap(position[a], position[b]);
+    std::swap(velocity[a], velocity[b]);
+    std::swap(omega[a], omega[b]);
+    std::swap(rotation[a], rotation[b]);
+    std::swap(reference[a], reference[b]);
+    std::swap(force[a], force[b]);
+    std::swap(moment[a], moment[b]);
+    std::swap(fixed[a], fixed[b]);
   }
 
   /// Moves slot `from` into slot `to` (used by sorting and removal).

@@ -1,0 +1,439 @@
+#include "boundary/flexible_mesh.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace flexdem {
+
+namespace {
+
+Vec3 horizontal(const Vec3& x) { return Vec3{{x[0], x[1], 0.0}}; }
+double horizontal_radius(const Vec3& x) { return std::hypot(x[0], x[1]); }
+
+}  // namespace
+
+double FlexibleMesh::area_loss(int nodes_per_ring) {
+  const double n = nodes_per_ring;
+  return 1.0 - n / (2.0 * kPi) * std::sin(2.0 * kPi / n);
+}
+
+double FlexibleMesh::heron_area(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const double la = norm(b - c), lb = norm(c - a), lc = norm(a - b);
+  const double p = 0.5 * (la + lb + lc);
+  const double s2 = p * (p - la) * (p - lb) * (p - lc);
+  return s2 > 0.0 ? std::sqrt(s2) : 0.0;
+}
+
+FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, PlatenIds<3> platens,
+                                 ServoSettings servo) {
+  if (spec.layers < 1) throw InputError(fmt::format("flexible mesh: layers = {} must be >= 1", spec.layers));
+  if (spec.nodes_per_ring < 3)
+    throw InputError(fmt::format("flexible mesh: nodes_per_ring = {} must be >= 3", spec.nodes_per_ring));
+  if (!(spec.radius_m > 0.0))
+    throw InputError(fmt::format("flexible mesh: radius = {} m must be > 0", spec.radius_m));
+  const double z0 = walls.plane_of(platens.bottom).point[2];
+  const double z1 = walls.plane_of(platens.top).point[2];
+  if (!(z1 > z0))
+    throw InputError(fmt::format("flexible mesh: top platen (z = {}) must lie above the bottom one (z = {})", z1, z0));
+
+  FlexibleMesh m;
+  m.spec_ = spec;
+  m.servo = servo;
+  m.platens = platens;
+  m.np_ = spec.nodes_per_ring;
+  m.nl_ = spec.layers;
+  m.bottom_ = 0;
+  m.top_ = m.nl_;
+  const int np = m.np_, nl = m.nl_;
+  const std::size_t n_nodes = static_cast<std::size_t>(np) * static_cast<std::size_t>(nl + 1);
+  const std::size_t n_tris = 2 * static_cast<std::size_t>(np) * static_cast<std::size_t>(nl);
+
+  m.nodes_.reserve(n_nodes);
+  const double h = (z1 - z0) / nl;
+  for (int k = 0; k <= nl; ++k) {
+    const int s = k % 2;
+    const double z = k == nl ? z1 : z0 + k * h;
+    for (int j = 0; j < np; ++j) {
+      const double th = 2.0 * kPi * (j + 0.5 * s) / np;
+      m.nodes_.push_back(walls.add_node(Vec3{{spec.radius_m * std::cos(th), spec.radius_m * std::sin(th), z}}));
+    }
+  }
+
+  m.tris_.resize(n_tris);
+  m.tri_nodes_.resize(n_tris);
+  for (int k = 0; k < nl; ++k) {
+    const int s = k % 2;
+    for (int j = 0; j < np; ++j) {
+      const auto li = [&](int kk, int jj) { return static_cast<std::uint32_t>(m.local_node(kk, jj)); };
+      const std::size_t tu = static_cast<std::size_t>(k * 2 * np + j);
+      const std::size_t td = tu + static_cast<std::size_t>(np);
+      m.tri_nodes_[tu] = {li(k, j), li(k, j + 1), li(k + 1, j + s)};
+      m.tri_nodes_[td] = {li(k, j + 1 - s), li(k + 1, j + 1), li(k + 1, j)};
+    }
+  }
+  for (std::size_t t = 0; t < n_tris; ++t) {
+    const auto& tn = m.tri_nodes_[t];
+    m.tris_[t] = walls.add_piece({m.nodes_[tn[0]], m.nodes_[tn[1]], m.nodes_[tn[2]]}, spec.group, spec.material);
+  }
+
+  // Node-triangle incidence from the triangle list (SPEC: 6 for interior nodes, 3 for vertices).
+  m.node_tris_.assign(n_nodes, {});
+  m.node_tri_count_.assign(n_nodes, 0);
+  for (std::size_t t = 0; t < n_tris; ++t)
+    for (std::uint32_t ln : m.tri_nodes_[t]) {
+      if (m.node_tri_count_[ln] >= 6) throw std::logic_error("flexible mesh: a node touches more than 6 triangles");
+      m.node_tris_[ln][m.node_tri_count_[ln]++] = static_cast<std::uint32_t>(t);
+    }
+  for (std::size_t i = 0; i < n_nodes; ++i) {
+    const int k = static_cast<int>(i) / np;
+    const int expect = (k == 0 || k == nl) ? 3 : 6;
+    if (m.node_tri_count_[i] != expect)
+      throw std::logic_error(fmt::format("flexible mesh: node ring {} touches {} triangles, expected {}", k,
+                                         m.node_tri_count_[i], expect));
+  }
+
+  m.ring_z_.assign(static_cast<std::size_t>(nl + 1), 0.0);
+  m.ring_r_.assign(static_cast<std::size_t>(nl + 1), 0.0);
+  m.tri_n_.assign(n_tris, Vec3{});
+  m.tri_area_.assign(n_tris, 0.0);
+  m.tri_vel_.assign(n_tris, 0.0);
+
+  // Eq. 21 normals must point outward (Eq. 10/22 only a check).
+  for (std::size_t t = 0; t < n_tris; ++t) {
+    const auto& tn = m.tri_nodes_[t];
+    const Vec3& a = walls.node_position(m.nodes_[tn[0]]);
+    const Vec3& b = walls.node_position(m.nodes_[tn[1]]);
+    const Vec3& c = walls.node_position(m.nodes_[tn[2]]);
+    const Vec3 cr = cross(b - a, c - a);
+    const Vec3 g = (a + b + c) / 3.0;
+    if (!(dot(cr, horizontal(g)) > 0.0))
+      throw std::logic_error(fmt::format("flexible mesh: triangle {} (wall ring {}) has an inward normal", t,
+                                         m.ring_of_triangle(t)));
+    m.tri_n_[t] = cr / norm(cr);
+    m.tri_area_[t] = 0.5 * norm(cr);
+  }
+  return m;
+}
+
+void FlexibleMesh::ring_stats(const Walls<3>& w, int k, double& z, double& r) const {
+  double sz = 0.0, sr = 0.0;
+  const std::size_t base = static_cast<std::size_t>(k * np_);
+  for (int j = 0; j < np_; ++j) {
+    const Vec3& x = w.node_position(nodes_[base + static_cast<std::size_t>(j)]);
+    sz += x[2];
+    sr += horizontal_radius(x);
+  }
+  z = sz / np_;
+  r = sr / np_;
+}
+
+double FlexibleMesh::frustum(double zd, double rd, double zu, double ru) const {
+  const double l = std::hypot(ru - rd, zu - zd);
+  return kPi * l * (ru + rd);
+}
+
+double FlexibleMesh::ring_area(const Walls<3>& w, int k) const {
+  double zd, rd, zu, ru;
+  ring_stats(w, k, zd, rd);
+  ring_stats(w, k + 1, zu, ru);
+  return frustum(zd, rd, zu, ru);
+}
+
+double FlexibleMesh::ring_pressure(const Walls<3>& w, int k) const {
+  double fn = 0.0;
+  const std::size_t t0 = static_cast<std::size_t>(k * 2 * np_);
+  for (std::size_t t = t0; t < t0 + static_cast<std::size_t>(2 * np_); ++t)
+    if (w.piece(tris_[t]).active) fn += w.load(tris_[t]).normal_force;
+  const double a = ring_area(w, k);
+  return a > 0.0 ? fn / a : 0.0;
+}
+
+void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*/, const StepContext& ctx) {
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  const std::size_t t_begin = static_cast<std::size_t>(bottom_) * per_ring;
+  const std::size_t t_end = static_cast<std::size_t>(top_) * per_ring;
+
+  // Ring means (heights, radii) of the active node rings.
+  for (int k = bottom_; k <= top_; ++k)
+    ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)]);
+
+  // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted piece.
+  for (std::size_t t = t_begin; t < t_end; ++t) {
+    const auto& tn = tri_nodes_[t];
+    const Vec3& a = walls.node_position(nodes_[tn[0]]);
+    const Vec3& b = walls.node_position(nodes_[tn[1]]);
+    const Vec3& c = walls.node_position(nodes_[tn[2]]);
+    const Vec3 cr = cross(b - a, c - a);
+    const double len = norm(cr);
+    Vec3 n = len > 0.0 ? cr / len : Vec3{};
+    const Vec3 g = (a + b + c) / 3.0;
+    if (dot(n, horizontal(g)) < 0.0) {
+      n = -n;
+      ++inverted_pieces;
+    }
+    tri_n_[t] = n;
+    tri_area_[t] = 0.5 * len;
+  }
+
+  // (1) Piece servo velocities.
+  bool clamped = false;
+  if (spec_.servo == MeshServo::Ring) {
+    for (int k = bottom_; k < top_; ++k) {
+      const std::size_t ku = static_cast<std::size_t>(k);
+      const double a = frustum(ring_z_[ku], ring_r_[ku], ring_z_[ku + 1], ring_r_[ku + 1]);
+      double fn = 0.0, kn = 0.0;
+      const std::size_t t0 = ku * per_ring;
+      for (std::size_t t = t0; t < t0 + per_ring; ++t) {
+        const PieceLoad<3>& l = walls.load(tris_[t]);
+        fn += l.normal_force;
+        kn += l.kn_sum;
+      }
+      const ServoOutput out = servo_velocity<3>(servo, a > 0.0 ? fn / a : 0.0, a, kn, ctx.dt);
+      clamped = clamped || out.clamped;
+      for (std::size_t t = t0; t < t0 + per_ring; ++t) tri_vel_[t] = out.velocity;
+    }
+  } else {
+    for (std::size_t t = t_begin; t < t_end; ++t) {
+      const auto& tn = tri_nodes_[t];
+      const double s = heron_area(walls.node_position(nodes_[tn[0]]), walls.node_position(nodes_[tn[1]]),
+                                  walls.node_position(nodes_[tn[2]]));
+      const PieceLoad<3>& l = walls.load(tris_[t]);
+      const ServoOutput out = servo_velocity<3>(servo, s > 0.0 ? l.normal_force / s : 0.0, s, l.kn_sum, ctx.dt);
+      clamped = clamped || out.clamped;
+      tri_vel_[t] = out.velocity;
+    }
+  }
+  if (clamped) ++clamped_steps;
+
+  // (3) Node velocities: Eq. 20 (interior, full normal) and Eq. 23 (vertex rings).
+  const double vb = walls.plane_of(platens.bottom).velocity[2];
+  const double vt = walls.plane_of(platens.top).velocity[2];
+  const bool area_w = spec_.weights == NodeWeights::Area;
+  for (int k = bottom_; k <= top_; ++k) {
+    const bool vertex = k == bottom_ || k == top_;
+    for (int j = 0; j < np_; ++j) {
+      const std::size_t i = local_node(k, j);
+      const auto& inc = node_tris_[i];
+      const int cnt = node_tri_count_[i];
+      int n_active = 0;
+      double area_sum = 0.0;
+      for (int q = 0; q < cnt; ++q)
+        if (triangle_active(inc[static_cast<std::size_t>(q)])) {
+          ++n_active;
+          area_sum += tri_area_[inc[static_cast<std::size_t>(q)]];
+        }
+      Vec3 v{};
+      for (int q = 0; q < cnt; ++q) {
+        const std::uint32_t t = inc[static_cast<std::size_t>(q)];
+        if (!triangle_active(t)) continue;
+        const double wgt = area_w && area_sum > 0.0 ? tri_area_[t] / area_sum : 1.0 / n_active;
+        v += (wgt * tri_vel_[t]) * tri_n_[t];
+      }
+      if (vertex) v[2] = k == bottom_ ? vb : vt;
+      walls.node_velocity(nodes_[i]) = v;
+    }
+  }
+}
+
+void FlexibleMesh::promote(Walls<3>& walls, bool top, std::uint64_t step) {
+  // The wall ring between the old vertex ring and the promoted one is retired.
+  const int wall_ring = top ? top_ - 1 : bottom_;
+  const int old_vertex = top ? top_ : bottom_;
+  const std::size_t t0 = static_cast<std::size_t>(wall_ring * 2 * np_);
+  for (std::size_t t = t0; t < t0 + static_cast<std::size_t>(2 * np_); ++t) {
+    walls.retire(tris_[t]);
+    tri_vel_[t] = 0.0;
+  }
+  for (int j = 0; j < np_; ++j) walls.node_velocity(nodes_[local_node(old_vertex, j)]) = Vec3{};
+  if (top)
+    --top_;
+  else
+    ++bottom_;
+  const int nv = top ? top_ : bottom_;
+  const double zp = walls.plane_of(top ? platens.top : platens.bottom).point[2];
+  for (int j = 0; j < np_; ++j) {
+    const NodeId n = nodes_[local_node(nv, j)];
+    Vec3 x = walls.node_position(n);
+    x[2] = zp;
+    walls.set_node_position(n, x);
+  }
+  ++eliminated_rings;
+  events.push_back(fmt::format("step {}: {} node ring {} protruded past the platen: wall ring {} retired, node ring {} "
+                               "is the new {} vertex ring ({} wall rings left)",
+                               step, top ? "top" : "bottom", nv, wall_ring, nv, top ? "top" : "bottom",
+                               active_wall_rings()));
+  walls.touch();
+}
+
+void FlexibleMesh::after_move(Walls<3>& walls, const StepContext& ctx) {
+  const double zb = walls.plane_of(platens.bottom).point[2];
+  const double zt = walls.plane_of(platens.top).point[2];
+  // Vertex rings ride on the platens.
+  for (int k : {bottom_, top_})
+    for (int j = 0; j < np_; ++j) {
+      const NodeId n = nodes_[local_node(k, j)];
+      Vec3 x = walls.node_position(n);
+      if (x[2] != (k == bottom_ ? zb : zt)) {
+        x[2] = k == bottom_ ? zb : zt;
+        walls.set_node_position(n, x);
+      }
+    }
+  // Protruding nodes: a whole node ring is promoted if one of its nodes reached its platen.
+  const auto crossed = [&](int k, bool top) {
+    for (int j = 0; j < np_; ++j) {
+      const double z = walls.node_position(nodes_[local_node(k, j)])[2];
+      if (top ? z >= zt : z <= zb) return true;
+    }
+    return false;
+  };
+  while (top_ - bottom_ >= 2 && crossed(top_ - 1, true)) promote(walls, true, ctx.index);
+  while (top_ - bottom_ >= 2 && crossed(bottom_ + 1, false)) promote(walls, false, ctx.index);
+}
+
+double FlexibleMesh::area(const Walls<3>& w) const {
+  double a = 0.0;
+  if (spec_.servo == MeshServo::Ring) {
+    for (int k = bottom_; k < top_; ++k) a += ring_area(w, k);
+  } else {
+    const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+    for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring;
+         ++t) {
+      const auto& tn = tri_nodes_[t];
+      a += heron_area(w.node_position(nodes_[tn[0]]), w.node_position(nodes_[tn[1]]), w.node_position(nodes_[tn[2]]));
+    }
+  }
+  return a;
+}
+
+double FlexibleMesh::pressure(const Walls<3>& w) const {
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  double fn = 0.0;
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t)
+    fn += w.load(tris_[t]).normal_force;
+  const double a = area(w);
+  return a > 0.0 ? fn / a : 0.0;
+}
+
+std::vector<PiecePressure> FlexibleMesh::pieces(const Walls<3>& w, const ContactSystem<3>& /*c*/,
+                                                const ParticleStore<3>& /*p*/) const {
+  std::vector<PiecePressure> out;
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  if (spec_.servo == MeshServo::Ring) {
+    out.reserve(static_cast<std::size_t>(active_wall_rings()));
+    for (int k = bottom_; k < top_; ++k) {
+      double zd, rd, zu, ru;
+      ring_stats(w, k, zd, rd);
+      ring_stats(w, k + 1, zu, ru);
+      const double a = frustum(zd, rd, zu, ru);
+      double fn = 0.0, kn = 0.0;
+      const std::size_t t0 = static_cast<std::size_t>(k) * per_ring;
+      for (std::size_t t = t0; t < t0 + per_ring; ++t) {
+        fn += w.load(tris_[t]).normal_force;
+        kn += w.load(tris_[t]).kn_sum;
+      }
+      out.push_back(PiecePressure{static_cast<std::uint32_t>(k), 0.5 * (zd + zu), a > 0.0 ? fn / a : 0.0, kn > 0.0, 0});
+    }
+  } else {
+    out.reserve(active_triangle_count());
+    for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring;
+         ++t) {
+      const auto& tn = tri_nodes_[t];
+      const Vec3& a = w.node_position(nodes_[tn[0]]);
+      const Vec3& b = w.node_position(nodes_[tn[1]]);
+      const Vec3& c = w.node_position(nodes_[tn[2]]);
+      const double s = heron_area(a, b, c);
+      const PieceLoad<3>& l = w.load(tris_[t]);
+      out.push_back(PiecePressure{static_cast<std::uint32_t>(t), (a[2] + b[2] + c[2]) / 3.0,
+                                  s > 0.0 ? l.normal_force / s : 0.0, l.kn_sum > 0.0, 0});
+    }
+  }
+  return out;
+}
+
+template <class F>
+void FlexibleMesh::for_each_closed_face(const Walls<3>& w, F&& f) const {
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
+    const auto& tn = tri_nodes_[t];
+    f(w.node_position(nodes_[tn[0]]), w.node_position(nodes_[tn[1]]), w.node_position(nodes_[tn[2]]));
+  }
+  // Caps: fans over the vertex rings (at their actual positions, so the surface is closed
+  // exactly), from the ring centroid; bottom outward is -z, top +z. Ring nodes run
+  // anticlockwise seen from +z.
+  for (int k : {bottom_, top_}) {
+    Vec3 g{};
+    for (int j = 0; j < np_; ++j) g += w.node_position(nodes_[local_node(k, j)]);
+    g = g / np_;
+    for (int j = 0; j < np_; ++j) {
+      const Vec3& p0 = w.node_position(nodes_[local_node(k, j)]);
+      const Vec3& p1 = w.node_position(nodes_[local_node(k, j + 1)]);
+      if (k == top_)
+        f(g, p0, p1);
+      else
+        f(g, p1, p0);
+    }
+  }
+}
+
+double FlexibleMesh::enclosed_volume(const Walls<3>& w) const {
+  // Signed tetrahedra from a reference point on the axis (mid-height), for round-off.
+  double zb, rb, zt, rt;
+  ring_stats(w, bottom_, zb, rb);
+  ring_stats(w, top_, zt, rt);
+  const Vec3 o{{0.0, 0.0, 0.5 * (zb + zt)}};
+  double v6 = 0.0;
+  for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) { v6 += dot(a - o, cross(b - o, c - o)); });
+  return v6 / 6.0;
+}
+
+bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
+  // Quick reject: the surface lies inside the bounding cylinder of its nodes (the horizontal
+  // radius is convex, so its maximum over a triangle is at a vertex).
+  double rmax = 0.0, zmin = std::numeric_limits<double>::infinity(), zmax = -zmin;
+  for (int k = bottom_; k <= top_; ++k)
+    for (int j = 0; j < np_; ++j) {
+      const Vec3& p = w.node_position(nodes_[local_node(k, j)]);
+      rmax = std::max(rmax, horizontal_radius(p));
+      zmin = std::min(zmin, p[2]);
+      zmax = std::max(zmax, p[2]);
+    }
+  if (horizontal_radius(x) > rmax || x[2] < zmin || x[2] > zmax) return false;
+  // Van Oosterom-Strackee solid angle of each outward face seen from x: 4 pi inside, 0 outside.
+  double omega = 0.0;
+  for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) {
+    const Vec3 r1 = a - x, r2 = b - x, r3 = c - x;
+    const double l1 = norm(r1), l2 = norm(r2), l3 = norm(r3);
+    const double num = dot(r1, cross(r2, r3));
+    const double den = l1 * l2 * l3 + dot(r1, r2) * l3 + dot(r1, r3) * l2 + dot(r2, r3) * l1;
+    omega += 2.0 * std::atan2(num, den);
+  });
+  return std::abs(omega) > 2.0 * kPi;
+}
+
+std::vector<std::pair<double, double>> FlexibleMesh::profile(const Walls<3>& w) const {
+  std::vector<std::pair<double, double>> out;
+  out.reserve(static_cast<std::size_t>(top_ - bottom_ + 1));
+  for (int k = bottom_; k <= top_; ++k) {
+    double z, r;
+    ring_stats(w, k, z, r);
+    out.emplace_back(z, r);
+  }
+  return out;
+}
+
+double FlexibleMesh::max_min_radial_displacement(const Walls<3>& w) const {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (int k = bottom_; k <= top_; ++k)
+    for (int j = 0; j < np_; ++j) {
+      const double d = horizontal_radius(w.node_position(nodes_[local_node(k, j)])) - spec_.radius_m;
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
+    }
+  return hi - lo;
+}
+
+}  // namespace flexdem

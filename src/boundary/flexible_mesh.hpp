@@ -1,0 +1,149 @@
+#pragma once
+// The 3D flexible lateral boundary of Liu & Yang (2020): a triangle mesh on
+// the cylinder of the consolidated specimen, servo-controlled either per wall
+// ring (WRA, section 3.3) or per triangle (WSA, Appendix A). SPEC section 4.
+//
+// Mesh (Mode III, hexagonal): node (k, j), k = 0..N_l bottom to top ring,
+// j = 0..N_p-1, s_k = k mod 2, theta = 2 pi (j + s_k/2) / N_p. Wall ring k
+// (between node rings k and k+1) holds, for every j (indices mod N_p),
+//   Up(k,j)   = [(k,j), (k,j+1), (k+1,j+s_k)]          local triangle k*2N_p + j
+//   Down(k,j) = [(k,j+1-s_k), (k+1,j+1), (k+1,j)]      local triangle k*2N_p + N_p + j
+// all anticlockwise seen from outside (Eq. 21 normal outward).
+//
+// Each step: control() (after the force pass) sets the node velocities from
+// the piece loads; the walls move; after_move() puts the vertex rings back on
+// the platens and promotes a protruding node ring (the wall ring beyond it is
+// retired, piece ids stay stable).
+//
+// The vertex (top and bottom) node rings are the current ones: bottom_ring()
+// and top_ring(); wall rings bottom_ring()..top_ring()-1 are active.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "boundary/lateral.hpp"
+
+namespace flexdem {
+
+enum class MeshServo : std::uint8_t { Ring /*WRA*/, Triangle /*WSA*/ };
+// NodeWeights (Constant, Area) is declared in boundary/lateral.hpp, shared with the 2D chain.
+
+struct FlexibleMeshSpec {
+  int layers = 15;            // N_l wall rings
+  int nodes_per_ring = 30;    // N_p
+  double radius_m = 0.0;      // [m] rigid cylinder radius at the end of consolidation
+  MeshServo servo = MeshServo::Ring;
+  NodeWeights weights = NodeWeights::Constant;
+  std::uint16_t group = 2;    // Piece::group of the triangles
+  std::uint16_t material = 0; // Piece::material of the triangles
+};
+
+class FlexibleMesh final : public LateralBoundary<3> {
+ public:
+  /// Adds N_p (N_l + 1) nodes and 2 N_p N_l triangles to `walls`, the rings
+  /// equally spaced between the platens' current axial coordinates.
+  /// Throws InputError on a bad spec, std::logic_error if a normal is not outward.
+  static FlexibleMesh build(Walls<3>& walls, const FlexibleMeshSpec& spec, PlatenIds<3> platens,
+                            ServoSettings servo);
+
+  /// Relative area lost by inscribing the N_p-gon in the circle:
+  /// 1 - N_p/(2 pi) sin(2 pi / N_p)  (30: 0.0073, 20: 0.0164).
+  static double area_loss(int nodes_per_ring);
+  /// Triangle area by Heron's formula, semi-perimeter p = (a + b + c) / 2.
+  static double heron_area(const Vec3& a, const Vec3& b, const Vec3& c);
+
+  // WallController
+  void control(Walls<3>& walls, const ParticleStore<3>& particles, const StepContext& ctx) override;
+  void after_move(Walls<3>& walls, const StepContext& ctx) override;
+
+  // LateralBoundary
+  std::string_view kind() const override { return spec_.servo == MeshServo::Ring ? "wra" : "wsa"; }
+  double pressure(const Walls<3>& w) const override;
+  double area(const Walls<3>& w) const override;
+  /// WRA: one entry per active wall ring (piece = ring index k); WSA: one per
+  /// active triangle (piece = local triangle index).
+  std::vector<PiecePressure> pieces(const Walls<3>& w, const ContactSystem<3>& c,
+                                    const ParticleStore<3>& p) const override;
+  /// Divergence theorem over the active triangles plus the two platen caps
+  /// (fans over the vertex rings from their centroids).
+  double enclosed_volume(const Walls<3>& w) const override;
+  /// Solid-angle (winding number) test over the same closed surface.
+  bool contains(const Walls<3>& w, const Vec3& x) const override;
+  /// (mean axial coordinate, mean horizontal radius) of each active node ring, bottom to top.
+  std::vector<std::pair<double, double>> profile(const Walls<3>& w) const override;
+
+  // Mesh inspection.
+  const FlexibleMeshSpec& spec() const { return spec_; }
+  int layers() const { return nl_; }                  // N_l wall rings at build
+  int nodes_per_ring() const { return np_; }          // N_p
+  int node_ring_count() const { return nl_ + 1; }     // at build (retired ones included)
+  int bottom_ring() const { return bottom_; }         // current bottom vertex node ring
+  int top_ring() const { return top_; }               // current top vertex node ring
+  int active_wall_rings() const { return top_ - bottom_; }
+  bool wall_ring_active(int k) const { return k >= bottom_ && k < top_; }
+  std::size_t active_triangle_count() const { return static_cast<std::size_t>(2 * np_ * active_wall_rings()); }
+  /// All node ids, local index k * N_p + j.
+  const std::vector<NodeId>& nodes() const { return nodes_; }
+  NodeId node(int k, int j) const { return nodes_[local_node(k, j)]; }
+  /// All triangle piece ids (retired ones included), by local triangle index.
+  const std::vector<PieceId>& triangles() const { return tris_; }
+  PieceId up(int k, int j) const { return tris_[static_cast<std::size_t>(k * 2 * np_ + wrap(j))]; }
+  PieceId down(int k, int j) const { return tris_[static_cast<std::size_t>(k * 2 * np_ + np_ + wrap(j))]; }
+  /// Local node indices of local triangle t (anticlockwise seen from outside).
+  const std::array<std::uint32_t, 3>& triangle_nodes(std::size_t t) const { return tri_nodes_[t]; }
+  /// Wall ring of local triangle t.
+  int ring_of_triangle(std::size_t t) const { return static_cast<int>(t) / (2 * np_); }
+
+  /// Frustum area A_k = pi L_k (Ru_k + Rd_k) of wall ring k from the current node positions (Eq. 17).
+  double ring_area(const Walls<3>& w, int k) const;
+  /// sigma_k: normal force on the active triangles of wall ring k / A_k.
+  double ring_pressure(const Walls<3>& w, int k) const;
+
+  // Results of the last control() call, by local triangle index.
+  const std::vector<double>& triangle_velocities() const { return tri_vel_; }  // v_s, > 0 outward
+  const std::vector<Vec3>& triangle_normals() const { return tri_n_; }       // unit, outward
+  const std::vector<double>& triangle_areas() const { return tri_area_; }
+
+  /// Bulge: max minus min over the active nodes of (horizontal radius - build radius).
+  double max_min_radial_displacement(const Walls<3>& w) const;
+
+  std::uint64_t inverted_pieces = 0;   // normals that had to be flipped (Eq. 22 check), piece-steps
+  std::uint64_t eliminated_rings = 0;  // node rings promoted to vertex rings
+  std::vector<std::string> events;     // one line per elimination
+
+ private:
+  FlexibleMesh() = default;
+
+  int wrap(int j) const { return ((j % np_) + np_) % np_; }
+  std::size_t local_node(int k, int j) const { return static_cast<std::size_t>(k * np_ + wrap(j)); }
+  bool triangle_active(std::size_t t) const { return wall_ring_active(ring_of_triangle(t)); }
+  void ring_stats(const Walls<3>& w, int k, double& z, double& r) const;
+  double frustum(double zd, double rd, double zu, double ru) const;
+  /// Signed volume / winding sum helpers over the closed surface: f(a, b, c) per outward face.
+  template <class F>
+  void for_each_closed_face(const Walls<3>& w, F&& f) const;
+  void promote(Walls<3>& walls, bool top, std::uint64_t step);
+
+  FlexibleMeshSpec spec_;
+  int np_ = 0;
+  int nl_ = 0;
+  int bottom_ = 0;
+  int top_ = 0;
+
+  std::vector<NodeId> nodes_;                            // local node -> node id
+  std::vector<PieceId> tris_;                            // local triangle -> piece id
+  std::vector<std::array<std::uint32_t, 3>> tri_nodes_;  // local triangle -> local nodes
+  std::vector<std::array<std::uint32_t, 6>> node_tris_;  // local node -> incident local triangles
+  std::vector<std::uint8_t> node_tri_count_;
+
+  // Per-step scratch (preallocated in build).
+  std::vector<double> ring_z_, ring_r_;  // per node ring: mean height, mean horizontal radius
+  std::vector<Vec3> tri_n_;
+  std::vector<double> tri_area_;
+  std::vector<double> tri_vel_;
+};
+
+}  // namespace flexdem

@@ -1,0 +1,68 @@
+#pragma once
+// The lateral boundary of a biaxial (2D) or triaxial (3D) specimen: rigid
+// servo walls, the 2D segment chain, or the 3D triangle mesh (WRA / WSA).
+//
+// Axes (SPEC section 4): the axial direction is the last coordinate (y in 2D,
+// z in 3D); the specimen axis passes through the origin. The platens are two
+// planes owned by the lab protocol; a lateral boundary reads their position
+// and velocity (its vertices ride on them) through their piece ids.
+#include <cstdint>
+#include <string_view>
+#include <vector>
+
+#include "boundary/controller.hpp"
+#include "boundary/servo.hpp"
+#include "contact/contact_system.hpp"
+#include "contact/walls.hpp"
+
+namespace flexdem {
+
+/// Pressure on one piece of the lateral boundary (segment, ring, triangle or rigid bin).
+struct PiecePressure {
+  std::uint32_t piece = 0;   // stable index within this boundary
+  double z_center = 0.0;     // [m] axial coordinate of the piece centre
+  double pressure = 0.0;     // [Pa] normal force / area
+  bool in_contact = false;   // pieces without contact are excluded from Table 2 statistics
+  int side = 0;              // 2D: -1 left, +1 right; 3D: 0
+};
+
+/// How a node combines the servo velocities of the pieces around it.
+enum class NodeWeights : unsigned char {
+  Constant,       // paper: 1/2 per segment (2D, Eq. 9), 1/6 and 1/3 per triangle (3D, Eqs. 20, 23)
+  Length,         // Eq. 24: proportional to the current segment lengths / triangle areas
+  Area = Length
+};
+
+template <int Dim>
+struct PlatenIds {
+  PieceId bottom = 0;  // inward normal +axial
+  PieceId top = 0;     // inward normal -axial
+};
+
+template <int Dim>
+class LateralBoundary : public WallController<Dim> {
+ public:
+  using V = Vec<Dim>;
+
+  virtual std::string_view kind() const = 0;
+  /// sigma3: total normal force on the lateral boundary / its total area [Pa].
+  virtual double pressure(const Walls<Dim>& w) const = 0;
+  /// Total lateral area [m^2] (2D: length times the unit thickness).
+  virtual double area(const Walls<Dim>& w) const = 0;
+  /// One entry per piece (rigid: 15 axial bins from the contact points).
+  virtual std::vector<PiecePressure> pieces(const Walls<Dim>& w, const ContactSystem<Dim>& c,
+                                            const ParticleStore<Dim>& p) const = 0;
+  /// Volume (2D: area times the thickness) enclosed by the boundary and the platens [m^3].
+  virtual double enclosed_volume(const Walls<Dim>& w) const = 0;
+  /// True when x lies inside the boundary (axially between the platens is checked by the caller).
+  virtual bool contains(const Walls<Dim>& w, const V& x) const = 0;
+  /// Horizontal distance of the boundary from the axis at its nodes / bins, for the
+  /// bulge measure and the boundary shape plots: (axial coordinate, radius or x) pairs.
+  virtual std::vector<std::pair<double, double>> profile(const Walls<Dim>& w) const = 0;
+
+  ServoSettings servo;  // target sigma3, alpha_r, d50, kn_wall
+  PlatenIds<Dim> platens;
+  std::uint64_t clamped_steps = 0;  // steps on which some piece hit the velocity clamp
+};
+
+}  // namespace flexdem

@@ -1,0 +1,49 @@
+#pragma once
+// The servo of Liu & Yang (2020) section 3.1 (SPEC section 2).
+//
+//   v = G (sigma_cur - sigma_tar),  G = alpha_r A / (sum kn dt)
+//
+// v > 0 moves the piece outward (along its outward normal): pressure too high.
+// A piece without contact gets the virtual stiffness (A / d50^(Dim-1)) kn_wall
+// (Eqs. 7-8, 18-19), so it moves inward at
+//   v0 = -alpha_r d50^(Dim-1) t sigma_tar / (kn_wall dt)     (t: 2D thickness, 1 m).
+// The clamp |v| <= |v0| (not in the paper, on by default) stops a single weak
+// contact from producing an overlap spike (Eq. 6 would give l/d50 times v0).
+#include <cmath>
+
+namespace flexdem {
+
+struct ServoSettings {
+  double target_pa = 0.0;    // [Pa] sigma_tar
+  double relaxation = 0.5;   // [-] alpha_r in (0, 1)
+  double d50 = 0.0;          // [m] mean particle diameter
+  double kn_wall = 0.0;      // [N/m] particle-wall normal stiffness
+  double thickness = 1.0;    // [m] 2D out-of-plane thickness
+  bool clamp = true;
+};
+
+struct ServoOutput {
+  double velocity = 0.0;  // [m/s] along the outward normal
+  bool clamped = false;
+  bool virtual_stiffness = false;  // no contact: Eq. 8 / 19
+};
+
+template <int Dim>
+ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt) {
+  const double d = Dim == 2 ? s.d50 * s.thickness : s.d50 * s.d50;
+  const double v0 = s.relaxation * d * s.target_pa / (s.kn_wall * dt);  // no-contact speed
+  ServoOutput out;
+  if (kn_sum <= 0.0) {
+    out.velocity = -v0;
+    out.virtual_stiffness = true;
+    return out;
+  }
+  out.velocity = s.relaxation * area / (kn_sum * dt) * (sigma_cur_pa - s.target_pa);
+  if (s.clamp && std::abs(out.velocity) > v0) {
+    out.velocity = std::copysign(v0, out.velocity);
+    out.clamped = true;
+  }
+  return out;
+}
+
+}  // namespace flexdem

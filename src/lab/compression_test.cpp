@@ -1,0 +1,527 @@
+#include "lab/compression_test.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include "boundary/flexible_chain.hpp"
+#include "boundary/flexible_mesh.hpp"
+#include "boundary/platens.hpp"
+#include "boundary/rigid_lateral.hpp"
+#include "engine/simulation.hpp"
+#include "io/atomic_file.hpp"
+#include "io/csv.hpp"
+#include "io/json.hpp"
+#include "io/packing.hpp"
+#include "io/vtk.hpp"
+#include "lab/generate.hpp"
+
+namespace flexdem {
+
+std::string_view boundary_name(BoundaryKind b) {
+  switch (b) {
+    case BoundaryKind::Rigid: return "rigid";
+    case BoundaryKind::Flexible: return "flexible";
+    case BoundaryKind::Wra: return "wra";
+    case BoundaryKind::Wsa: return "wsa";
+  }
+  return "?";
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct PieceStats {
+  double mean = 0.0, std = 0.0;
+  std::size_t count = 0;
+};
+
+/// Table 2: mean and standard deviation across pieces in contact (2D: right-hand side).
+PieceStats piece_stats(const std::vector<PiecePressure>& pieces) {
+  PieceStats s;
+  for (const auto& p : pieces)
+    if (p.in_contact && p.side >= 0) {
+      s.mean += p.pressure;
+      ++s.count;
+    }
+  if (s.count == 0) return s;
+  s.mean /= static_cast<double>(s.count);
+  for (const auto& p : pieces)
+    if (p.in_contact && p.side >= 0) s.std += (p.pressure - s.mean) * (p.pressure - s.mean);
+  s.std = std::sqrt(s.std / static_cast<double>(s.count));
+  return s;
+}
+
+template <int Dim>
+class Runner {
+ public:
+  using V = Vec<Dim>;
+
+  Runner(const CompressionSpec& spec, fs::path dir, ProgressFn progress)
+      : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)) {}
+
+  CompressionSummary run(const std::string& resolved_config) {
+    fs::create_directories(dir_);
+    write_file_atomic(dir_ / "config.toml", resolved_config);
+    t_start_ = Clock::now();
+    if (spec_.specimen_in.empty()) {
+      prepare();
+      consolidate();
+      save_specimen();
+    } else {
+      load_specimen();
+      consolidate();
+    }
+    summary_.porosity_after_consolidation = porosity();
+    replace_boundary();
+    shear();
+    finish();
+    return summary_;
+  }
+
+ private:
+  static SimulationSettings<Dim> settings(const CompressionSpec& s) {
+    SimulationSettings<Dim> out;
+    out.contact.particle = s.particle;
+    out.contact.wall = {s.wall};
+    out.motion.local_damping = s.local_damping;
+    out.dt = s.dt;
+    out.dt_safety = s.dt_safety;
+    return out;
+  }
+
+  // ---- stages -------------------------------------------------------------
+
+  void build_walls(double height, double half_width) {
+    platen_ids_ = Platens<Dim>::add(sim_.walls(), height);
+    auto rigid = std::make_unique<RigidLateral<Dim>>(
+        RigidLateral<Dim>::build(sim_.walls(), half_width, platen_ids_, servo_settings()));
+    rigid_ = rigid.get();
+    lateral_ = rigid_;
+    auto platens = std::make_unique<Platens<Dim>>(platen_ids_, lateral_);
+    platens_ = platens.get();
+    sim_.add_controller(std::move(platens));  // platens first: the lateral vertices read their velocity
+    sim_.add_controller(std::move(rigid));
+  }
+
+  ServoSettings servo_settings() const {
+    return ServoSettings{.target_pa = spec_.sigma3, .relaxation = spec_.relaxation, .d50 = d50_,
+                         .kn_wall = spec_.wall.kn, .thickness = 1.0, .clamp = spec_.clamp};
+  }
+
+  void add_particles(const std::vector<Sphere<Dim>>& cloud) {
+    auto& p = sim_.particles();
+    for (std::size_t i = 0; i < cloud.size(); ++i) p.add(i, cloud[i].centre, cloud[i].radius, density());
+  }
+  double density() const { return spec_.density * spec_.density_scaling; }
+
+  void set_friction(double particle_mu, double wall_mu) {
+    sim_.contacts().settings().particle.friction = particle_mu;
+    sim_.contacts().settings().wall[0].friction = wall_mu;
+  }
+
+  void prepare() {
+    stage_ = "prepare";
+    Region<Dim> region;
+    region.hi[Dim - 1] = spec_.height;
+    if constexpr (Dim == 2) {
+      region.lo[0] = -0.5 * spec_.width;
+      region.hi[0] = 0.5 * spec_.width;
+    } else {
+      region.cylinder_radius = 0.5 * spec_.width;
+    }
+    rmin_ = rmin_for_porosity<Dim>(spec_.count, region.volume(), spec_.porosity, spec_.radius_ratio);
+    d50_ = (1.0 + spec_.radius_ratio) * rmin_;  // mean diameter
+    const auto cloud = generate_cloud(region, GenerateSpec{.count = spec_.count,
+                                                           .rmin = spec_.initial_radius_fraction * rmin_,
+                                                           .ratio = spec_.radius_ratio,
+                                                           .seed = spec_.seed});
+    add_particles(cloud);
+    build_walls(spec_.height, 0.5 * spec_.width);
+    rigid_->set_servo(false);
+    platens_->hold();
+    set_friction(spec_.prep_friction, spec_.prep_friction);
+    sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.initialize();
+    // Radius expansion: a geometric growth to the target radii, then relaxation.
+    const double growth = std::pow(1.0 / spec_.initial_radius_fraction, 1.0 / static_cast<double>(spec_.expansion_steps));
+    auto& p = sim_.particles();
+    for (std::uint64_t k = 0; k < spec_.expansion_steps; ++k) {
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        p.radius[i] *= growth;
+        p.mass[i] = ParticleStore<Dim>::particle_mass(p.radius[i], density());
+        p.inertia[i] = ParticleStore<Dim>::particle_inertia(p.mass[i], p.radius[i]);
+      }
+      step();
+      if (k % spec_.check_every == 0) report(static_cast<double>(k) / spec_.expansion_steps);
+    }
+    for (std::size_t i = 0; i < p.size(); ++i) p.radius[i] = std::max(p.radius[i], 0.0);
+    sim_.initialize();  // dt for the grown particles (their mass is larger now)
+    log(fmt::format("prepare: {} particles, rmin {:.6g} m, d50 {:.6g} m, porosity {:.4f}, dt {:.4g} s", p.size(),
+                    rmin_, d50_, porosity(), sim_.dt()));
+  }
+
+  void load_specimen() {
+    stage_ = "prepare";
+    const auto rows = read_packing<Dim>(spec_.specimen_in);
+    std::vector<Sphere<Dim>> cloud;
+    for (const auto& r : rows) cloud.push_back({r.x, r.r});
+    const auto walls_file = fs::path(spec_.specimen_in).replace_extension(".walls.csv");
+    const CsvData w = read_csv(walls_file);
+    const double bottom = w.number(0, w.column("bottom")), top = w.number(0, w.column("top"));
+    const double half = w.number(0, w.column("half_width"));
+    rmin_ = 1e300;
+    for (const auto& s : cloud) rmin_ = std::min(rmin_, s.radius);
+    d50_ = (1.0 + spec_.radius_ratio) * rmin_;
+    add_particles(cloud);
+    build_walls(top - bottom, half);
+    auto& pl = sim_.walls();
+    pl.plane_of(platen_ids_.bottom).point[Dim - 1] = bottom;
+    pl.plane_of(platen_ids_.top).point[Dim - 1] = top;
+    pl.touch();
+    sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.initialize();
+    log(fmt::format("specimen: {} particles from {}", cloud.size(), spec_.specimen_in.string()));
+  }
+
+  void save_specimen() {
+    write_packing(dir_ / "specimen.csv", sim_.particles());
+    CsvTable w({"bottom", "top", "half_width"});
+    const auto& W = sim_.walls();
+    w.add_row({W.plane_of(platen_ids_.bottom).point[Dim - 1], W.plane_of(platen_ids_.top).point[Dim - 1],
+               rigid_->position(W, 1)});
+    w.write(dir_ / "specimen.walls.csv");
+  }
+
+  /// Runs until every wall is within the tolerance of sigma3 and the force ratio is small.
+  bool equilibrate(std::uint64_t max_steps, bool rigid_walls) {
+    for (std::uint64_t k = 0; k < max_steps; k += spec_.check_every) {
+      for (std::uint64_t s = 0; s < spec_.check_every; ++s) step();
+      double worst = 0.0;
+      const auto& W = sim_.walls();
+      for (PieceId id : {platen_ids_.bottom, platen_ids_.top})
+        worst = std::max(worst, std::abs(platens_->stress(W, id) / spec_.sigma3 - 1.0));
+      if (rigid_walls) {
+        for (double p : rigid_->wall_pressures(W)) worst = std::max(worst, std::abs(p / spec_.sigma3 - 1.0));
+      } else {
+        worst = std::max(worst, std::abs(lateral_->pressure(W) / spec_.sigma3 - 1.0));
+      }
+      const double ratio = sim_.unbalanced_force_ratio();
+      report(static_cast<double>(k) / static_cast<double>(max_steps));
+      if (worst < spec_.tolerance && ratio < spec_.unbalanced_max) {
+        log(fmt::format("{}: converged after {} steps: worst wall error {:.3g}%, unbalanced force ratio {:.3g}",
+                        stage_, k + spec_.check_every, 100.0 * worst, ratio));
+        return true;
+      }
+      last_worst_ = worst;
+    }
+    log(fmt::format("{}: NOT converged within {} steps: worst wall error {:.3g}%, unbalanced force ratio {:.3g}",
+                    stage_, max_steps, 100.0 * last_worst_, sim_.unbalanced_force_ratio()));
+    return false;
+  }
+
+  void consolidate() {
+    stage_ = "consolidate";
+    set_friction(spec_.particle.friction, spec_.wall.friction);
+    rigid_->set_servo(true);
+    platens_->servo_to(servo_settings());
+    consolidated_ = equilibrate(spec_.max_consolidation_steps, true);
+  }
+
+  void replace_boundary() {
+    if (spec_.boundary == BoundaryKind::Rigid) return;
+    auto& W = sim_.walls();
+    std::unique_ptr<LateralBoundary<Dim>> flex;
+    if constexpr (Dim == 2) {
+      if (spec_.boundary != BoundaryKind::Flexible)
+        throw InputError("test.boundary = \"wra\"/\"wsa\" needs run.dimension = 3: in 2D choose rigid or flexible");
+      flex = std::make_unique<FlexibleChain>(FlexibleChain::build(
+          W, FlexibleChainSpec{.segments = spec_.layers, .x_left = rigid_->position(W, -1),
+                               .x_right = rigid_->position(W, 1), .weights = spec_.weights},
+          platen_ids_, servo_settings()));
+    } else {
+      if (spec_.boundary == BoundaryKind::Flexible)
+        throw InputError("test.boundary = \"flexible\" is the 2D chain: in 3D choose rigid, wra or wsa");
+      flex = std::make_unique<FlexibleMesh>(FlexibleMesh::build(
+          W,
+          FlexibleMeshSpec{.layers = spec_.layers, .nodes_per_ring = spec_.nodes_per_ring,
+                           .radius_m = rigid_->position(W, 1),
+                           .servo = spec_.boundary == BoundaryKind::Wra ? MeshServo::Ring : MeshServo::Triangle,
+                           .weights = spec_.weights},
+          platen_ids_, servo_settings()));
+      log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
+                      rigid_->position(W, 1), 100.0 * FlexibleMesh::area_loss(spec_.nodes_per_ring)));
+    }
+    for (PieceId id : rigid_->walls_ids()) W.retire(id);
+    sim_.remove_controller(rigid_);
+    rigid_ = nullptr;
+    lateral_ = flex.get();
+    platens_->set_lateral(lateral_);
+    sim_.add_controller(std::move(flex));
+    stage_ = "consolidate";
+    equilibrate(spec_.reequilibrate_steps, false);
+  }
+
+  void shear() {
+    stage_ = "shear";
+    const auto& W = sim_.walls();
+    h0_ = platen_gap(W, platen_ids_);
+    v0_ = lateral_->enclosed_volume(W);
+    platens_->strain(0.5 * spec_.strain_rate * h0_);
+    const auto start = Clock::now();
+    const std::uint64_t first = sim_.step_index();
+    table2_start_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
+    record(true);
+    snapshot();
+    double next_snapshot = spec_.snapshot_every;
+    double sigma3_sum = 0.0;
+    std::size_t sigma3_rows = 0;
+    while (axial_strain() < spec_.target_strain) {
+      step();
+      if (sim_.step_index() % spec_.output_every == 0) {
+        const Row r = record(true);
+        sigma3_sum += r.sigma3;
+        ++sigma3_rows;
+        report(axial_strain() / spec_.target_strain);
+      }
+      if (spec_.snapshot_every > 0.0 && axial_strain() >= next_snapshot) {
+        snapshot();
+        next_snapshot += spec_.snapshot_every;
+      }
+    }
+    const Row last = record(true);
+    sigma3_sum += last.sigma3;
+    ++sigma3_rows;
+    snapshot();
+    table2_end_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
+    summary_.shear_steps = sim_.step_index() - first;
+    const double secs = std::chrono::duration<double>(Clock::now() - start).count();
+    summary_.seconds_per_10k_steps = summary_.shear_steps ? secs / summary_.shear_steps * 1e4 : 0.0;
+    summary_.sigma3_mean_shear = sigma3_rows ? sigma3_sum / sigma3_rows : 0.0;
+    summary_.final_volumetric_strain = last.volumetric_strain;
+  }
+
+  // ---- measurements -------------------------------------------------------
+
+  struct Row {
+    double sigma1 = 0, sigma3 = 0, q = 0, volumetric_strain = 0;
+  };
+
+  double axial_strain() const {
+    return h0_ > 0.0 ? (h0_ - platen_gap(sim_.walls(), platen_ids_)) / h0_ : 0.0;
+  }
+  double porosity() const {
+    double solid = 0.0;
+    const auto& p = sim_.particles();
+    for (std::size_t i = 0; i < p.n_local; ++i) solid += ParticleStore<Dim>::particle_volume(p.radius[i]);
+    return 1.0 - solid / lateral_->enclosed_volume(sim_.walls());
+  }
+  std::size_t escaped() const {
+    const auto& W = sim_.walls();
+    const double z0 = W.plane_of(platen_ids_.bottom).point[Dim - 1];
+    const double z1 = W.plane_of(platen_ids_.top).point[Dim - 1];
+    std::size_t n = 0;
+    const auto& p = sim_.particles();
+    for (std::size_t i = 0; i < p.n_local; ++i) {
+      const V& x = p.position[i];
+      if (x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x)) ++n;
+    }
+    return n;
+  }
+
+  Row record(bool with_pieces) {
+    const auto& W = sim_.walls();
+    Row r;
+    r.sigma1 = platens_->axial_stress(W);
+    r.sigma3 = lateral_->pressure(W);
+    r.q = r.sigma1 - r.sigma3;
+    const double vol = lateral_->enclosed_volume(W);
+    r.volumetric_strain = v0_ > 0.0 ? (v0_ - vol) / v0_ : 0.0;
+    const double eps = axial_strain();
+    const auto& st = sim_.contacts().stats();
+    const double n = static_cast<double>(sim_.particles().n_local);
+    const double coordination = n > 0 ? 2.0 * static_cast<double>(st.particle_contacts) / n : 0.0;
+    const double mean_p = (r.sigma1 + (Dim - 1) * r.sigma3) / Dim;
+    const double inertial =
+        stage_ == "shear" && mean_p > 0.0 ? spec_.strain_rate * d50_ * std::sqrt(density() / mean_p) : 0.0;
+    const std::size_t esc = escaped();
+    summary_.escaped_particles = std::max(summary_.escaped_particles, esc);
+    summary_.inertial_number_max = std::max(summary_.inertial_number_max, inertial);
+    if (stage_ == "shear" && r.q > summary_.peak_q) {
+      summary_.peak_q = r.q;
+      summary_.axial_strain_at_peak = eps;
+    }
+    const double wall_s = std::chrono::duration<double>(Clock::now() - t_start_).count();
+    series_.add_row({std::to_string(sim_.step_index()), CsvTable::num(sim_.time()), stage_, CsvTable::num(eps),
+                     CsvTable::num(r.volumetric_strain), CsvTable::num(r.sigma1), CsvTable::num(r.sigma3),
+                     CsvTable::num(r.q), CsvTable::num(coordination), CsvTable::num(sim_.unbalanced_force_ratio()),
+                     CsvTable::num(inertial), std::to_string(esc), CsvTable::num(wall_s),
+                     CsvTable::num(platen_gap(W, platen_ids_)), CsvTable::num(vol), CsvTable::num(porosity()),
+                     std::to_string(st.particle_contacts), std::to_string(st.wall_contacts)});
+    if (with_pieces) {
+      for (const auto& pc : lateral_->pieces(W, sim_.contacts(), sim_.particles()))
+        pieces_.add_row({std::to_string(sim_.step_index()), CsvTable::num(eps), std::to_string(pc.piece),
+                         CsvTable::num(pc.z_center), CsvTable::num(pc.pressure), std::to_string(pc.side),
+                         pc.in_contact ? "1" : "0"});
+    }
+    if (Clock::now() - last_flush_ > std::chrono::seconds(10)) flush();
+    return r;
+  }
+
+  void snapshot() {
+    if (!spec_.vtk) return;
+    const auto& p = sim_.particles();
+    std::vector<double> contacts(p.n_local, 0.0);
+    sim_.contacts().for_each_particle_contact(p, [&](std::size_t i, std::size_t j, double, const auto&) {
+      if (i < contacts.size()) contacts[i] += 1.0;
+      if (j < contacts.size()) contacts[j] += 1.0;
+    });
+    const std::vector<ScalarArray> extra{{"contacts", contacts}};
+    const std::string name = fmt::format("{:06d}", snapshots_++);
+    fs::create_directories(dir_ / "vtk");
+    write_particles_vtp(dir_ / "vtk" / ("particles_" + name + ".vtp"), p, extra);
+    write_walls_vtp(dir_ / "vtk" / ("walls_" + name + ".vtp"), sim_.walls(), spec_.width);
+    pvd_particles_.add(sim_.time(), "particles_" + name + ".vtp");
+    pvd_walls_.add(sim_.time(), "walls_" + name + ".vtp");
+    pvd_particles_.write(dir_ / "vtk" / "particles.pvd");
+    pvd_walls_.write(dir_ / "vtk" / "walls.pvd");
+  }
+
+  void step() {
+    sim_.step();
+    if (sim_.step_index() % spec_.output_every == 0 && stage_ != "shear") record(false);
+  }
+
+  void report(double fraction) {
+    if (progress_) progress_(stage_, axial_strain(), sim_.step_index(), fraction);
+  }
+
+  void log(const std::string& line) {
+    log_ += line + "\n";
+    if (progress_) progress_("log:" + line, 0.0, sim_.step_index(), 0.0);
+  }
+
+  void flush() {
+    series_.write(dir_ / "series.csv");
+    pieces_.write(dir_ / "pieces.csv");
+    write_file_atomic(dir_ / "log.txt", log_);
+    last_flush_ = Clock::now();
+  }
+
+  void finish() {
+    const auto& W = sim_.walls();
+    summary_.steps = sim_.step_index();
+    summary_.sigma3_piece_mean_start = table2_start_.mean;
+    summary_.sigma3_piece_std_start = table2_start_.std;
+    summary_.sigma3_piece_mean_end = table2_end_.mean;
+    summary_.sigma3_piece_std_end = table2_end_.std;
+    std::vector<std::string> events;
+    if constexpr (Dim == 2) {
+      if (const auto* chain = dynamic_cast<const FlexibleChain*>(lateral_)) {
+        summary_.bulge = chain->bulge(W);
+        events = chain->events;
+      }
+    } else {
+      if (const auto* mesh = dynamic_cast<const FlexibleMesh*>(lateral_)) {
+        summary_.bulge = mesh->max_min_radial_displacement(W);
+        events = mesh->events;
+      }
+    }
+    for (const auto& e : events) log_ += "boundary: " + e + "\n";
+    log_ += fmt::format("servo clamp active on {} steps (lateral), {} steps (platens)\n", lateral_->clamped_steps,
+                        platens_->clamped_steps);
+    const auto& pr = sim_.profile();
+    for (std::size_t s = 0; s < static_cast<std::size_t>(Stage::Count); ++s)
+      log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));
+    JsonObject j;
+    j.set("flexdem_version", FLEXDEM_VERSION)
+        .set("dimension", Dim)
+        .set("boundary", boundary_name(spec_.boundary))
+        .set("n_particles", sim_.particles().n_local)
+        .set("sigma3_target", spec_.sigma3)
+        .set("sigma3_mean_shear", summary_.sigma3_mean_shear)
+        .set("sigma3_mean_error", summary_.sigma3_mean_shear / spec_.sigma3 - 1.0)
+        .set("sigma3_piece_mean_start", summary_.sigma3_piece_mean_start)
+        .set("sigma3_piece_std_start", summary_.sigma3_piece_std_start)
+        .set("sigma3_piece_mean_end", summary_.sigma3_piece_mean_end)
+        .set("sigma3_piece_std_end", summary_.sigma3_piece_std_end)
+        .set("peak_q", summary_.peak_q)
+        .set("axial_strain_at_peak", summary_.axial_strain_at_peak)
+        .set("final_axial_strain", axial_strain())
+        .set("final_volumetric_strain", summary_.final_volumetric_strain)
+        .set("escaped_particles", summary_.escaped_particles)
+        .set("steps", summary_.steps)
+        .set("shear_steps", summary_.shear_steps)
+        .set("seconds_per_10k_steps", summary_.seconds_per_10k_steps)
+        .set("inertial_number_max", summary_.inertial_number_max)
+        .set("porosity_after_consolidation", summary_.porosity_after_consolidation)
+        .set("consolidation_converged", consolidated_)
+        .set("boundary_bulge", summary_.bulge)
+        .set("layers", spec_.layers)
+        .set("nodes_per_ring", spec_.nodes_per_ring)
+        .set("dt", sim_.dt())
+        .set("rmin", rmin_)
+        .set("d50", d50_)
+        .set("strain_rate", spec_.strain_rate)
+        .set("servo_clamped_steps", lateral_->clamped_steps)
+        .set("wall_seconds", std::chrono::duration<double>(Clock::now() - t_start_).count());
+    write_file_atomic(dir_ / "summary.json", j.str());
+    write_file_atomic(dir_ / "summary.txt",
+                      fmt::format("flexdem {} {}D {} boundary, {} particles, sigma3 = {:.6g} kPa\n"
+                                  "  sigma3 during shear      {:10.4f} kPa  (error {:+.4f} %)\n"
+                                  "  pieces at  0% strain     {:10.4f} +- {:.4f} kPa\n"
+                                  "  pieces at end            {:10.4f} +- {:.4f} kPa\n"
+                                  "  peak q                   {:10.4f} kPa at axial strain {:.4f}\n"
+                                  "  final volumetric strain  {:10.6f}\n"
+                                  "  escaped particles        {:10d}\n"
+                                  "  steps                    {:10d}  ({:.3f} s per 10,000 steps in shear)\n"
+                                  "  max inertial number      {:10.3g}\n",
+                                  FLEXDEM_VERSION, Dim, boundary_name(spec_.boundary), sim_.particles().n_local,
+                                  spec_.sigma3 / 1e3, summary_.sigma3_mean_shear / 1e3,
+                                  100.0 * (summary_.sigma3_mean_shear / spec_.sigma3 - 1.0),
+                                  summary_.sigma3_piece_mean_start / 1e3, summary_.sigma3_piece_std_start / 1e3,
+                                  summary_.sigma3_piece_mean_end / 1e3, summary_.sigma3_piece_std_end / 1e3,
+                                  summary_.peak_q / 1e3, summary_.axial_strain_at_peak,
+                                  summary_.final_volumetric_strain, summary_.escaped_particles, summary_.steps,
+                                  summary_.seconds_per_10k_steps, summary_.inertial_number_max));
+    flush();
+  }
+
+  const CompressionSpec& spec_;
+  fs::path dir_;
+  ProgressFn progress_;
+  Simulation<Dim> sim_;
+  PlatenIds<Dim> platen_ids_;
+  Platens<Dim>* platens_ = nullptr;
+  RigidLateral<Dim>* rigid_ = nullptr;
+  LateralBoundary<Dim>* lateral_ = nullptr;
+  double rmin_ = 0.0, d50_ = 0.0, h0_ = 0.0, v0_ = 0.0, last_worst_ = 0.0;
+  bool consolidated_ = false;
+  std::string stage_ = "prepare";
+  std::string log_;
+  CompressionSummary summary_;
+  PieceStats table2_start_, table2_end_;
+  CsvTable series_{{"step", "time", "stage", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "q",
+                    "coordination_number", "unbalanced_force_ratio", "inertial_number", "escaped",
+                    "wall_seconds", "height", "volume", "porosity", "particle_contacts", "wall_contacts"}};
+  CsvTable pieces_{{"step", "axial_strain", "piece", "z_center", "pressure", "side", "in_contact"}};
+  PvdCollection pvd_particles_, pvd_walls_;
+  int snapshots_ = 0;
+  Clock::time_point t_start_, last_flush_;
+};
+
+}  // namespace
+
+CompressionSummary run_compression_test(const CompressionSpec& spec, const fs::path& run_dir,
+                                        const std::string& resolved_config, const ProgressFn& progress) {
+  if (spec.dimension == 2) return Runner<2>(spec, run_dir, progress).run(resolved_config);
+  if (spec.dimension == 3) return Runner<3>(spec, run_dir, progress).run(resolved_config);
+  throw InputError(fmt::format("run.dimension = {} is not allowed: choose 2 or 3", spec.dimension));
+}
+
+}  // namespace flexdem

@@ -1,0 +1,95 @@
+#pragma once
+// The biaxial (2D) and conventional triaxial compression (3D) test: one
+// protocol over the dimension (SPEC section 3).
+//
+//   prepare      random cloud with reduced radii, radius expansion to the target
+//                porosity inside rigid walls (optionally with lower friction)
+//   consolidate  all walls servo-controlled to sigma3 until every wall is within
+//                the tolerance and the unbalanced force ratio is below its limit
+//   replace      (flexible boundaries) lateral walls replaced by the chain / mesh
+//                at their current position, re-equilibrated with servoed platens
+//   shear        platens at strain_rate * H0 / 2 each towards the centre, the
+//                lateral boundary holding sigma3, to the target axial strain
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+
+#include "boundary/lateral.hpp"
+#include "contact/contact_law.hpp"
+
+namespace flexdem {
+
+enum class BoundaryKind { Rigid, Flexible, Wra, Wsa };
+std::string_view boundary_name(BoundaryKind b);
+
+struct CompressionSpec {
+  int dimension = 2;
+  // specimen
+  std::size_t count = 1000;
+  double porosity = 0.16;              // target after radius expansion
+  double radius_ratio = 2.0;           // radii uniform in [rmin, ratio rmin]
+  double height = 0.1;                 // [m]
+  double width = 0.05;                 // [m] 2D width, 3D diameter
+  double density = 2650.0;             // [kg/m^3]
+  std::uint64_t seed = 1;
+  double initial_radius_fraction = 0.7;
+  double prep_friction = 0.0;          // friction during radius expansion
+  std::uint64_t expansion_steps = 4000;
+  std::filesystem::path specimen_in;   // reuse a saved consolidated specimen
+  // contacts and motion
+  ContactParams particle{.law = LawKind::RollingResistanceLinear, .kn = 1.2e8, .ks = 1.0e8, .friction = 0.2,
+                         .rolling_friction = 0.31};
+  ContactParams wall{.law = LawKind::RollingResistanceLinear, .kn = 1.2e7, .ks = 1.0e7, .friction = 0.2,
+                     .rolling_friction = 0.0};
+  double local_damping = 0.7;
+  double density_scaling = 1.0;
+  double dt = 0.0;                     // 0: automatic
+  double dt_safety = 0.5;
+  double skin_fraction = 0.5;          // Verlet skin / rmin
+  // stress control
+  double sigma3 = 2e5;                 // [Pa]
+  double relaxation = 0.5;             // alpha_r
+  bool clamp = true;
+  double tolerance = 0.005;            // |sigma - sigma3| / sigma3 on every wall
+  double unbalanced_max = 5e-3;
+  std::uint64_t max_consolidation_steps = 400000;
+  std::uint64_t check_every = 200;
+  // boundary
+  BoundaryKind boundary = BoundaryKind::Flexible;
+  int layers = 15;                     // N_l
+  int nodes_per_ring = 30;             // N_p (3D)
+  NodeWeights weights = NodeWeights::Constant;
+  std::uint64_t reequilibrate_steps = 20000;  // at most, after replacement
+  // shearing
+  double strain_rate = 1.0;            // [1/s]
+  double target_strain = 0.1;
+  // output
+  std::uint64_t output_every = 500;    // steps between series rows
+  double snapshot_every = 0.01;        // axial strain between VTK snapshots (0: start and end)
+  bool vtk = true;
+};
+
+struct CompressionSummary {
+  double sigma3_mean_shear = 0.0;
+  double sigma3_piece_mean_start = 0.0, sigma3_piece_std_start = 0.0;
+  double sigma3_piece_mean_end = 0.0, sigma3_piece_std_end = 0.0;
+  double peak_q = 0.0, axial_strain_at_peak = 0.0;
+  double final_volumetric_strain = 0.0;
+  std::size_t escaped_particles = 0;
+  std::uint64_t steps = 0, shear_steps = 0;
+  double seconds_per_10k_steps = 0.0;
+  double inertial_number_max = 0.0;
+  double porosity_after_consolidation = 0.0;
+  double bulge = 0.0;
+};
+
+/// Receives progress: stage, axial strain, steps per second, fraction done of the stage.
+using ProgressFn = std::function<void(std::string_view stage, double axial_strain, std::uint64_t step, double fraction)>;
+
+/// Runs the whole test and writes the run folder (SPEC section 7).
+/// `resolved_config` is written as config.toml.
+CompressionSummary run_compression_test(const CompressionSpec& spec, const std::filesystem::path& run_dir,
+                                        const std::string& resolved_config, const ProgressFn& progress = {});
+
+}  // namespace flexdem

@@ -1,0 +1,88 @@
+#include "lab/config_schema.hpp"
+
+#include <fmt/format.h>
+
+#include <array>
+
+namespace flexdem {
+
+namespace {
+
+ContactParams read_contact(ConfigReader& cfg, const std::string& table, const ContactParams& def) {
+  static constexpr std::array<std::string_view, 2> kLaws{"linear", "rrlinear"};
+  ContactParams p = def;
+  const std::string law = cfg.get_string(table + ".law", std::string(law_name(def.law)), kLaws);
+  p.law = find_law(law)->kind;
+  p.kn = cfg.get_double(table + ".kn", def.kn, Range::positive());
+  p.ks = cfg.get_double(table + ".ks", def.ks, Range::non_negative());
+  p.friction = cfg.get_double(table + ".friction", def.friction, Range::non_negative());
+  p.rolling_friction = cfg.get_double(table + ".rolling_friction", def.rolling_friction, Range::non_negative());
+  p.normal_damping = cfg.get_double(table + ".normal_damping", def.normal_damping, Range{0.0, 1.0, false, true});
+  return p;
+}
+
+}  // namespace
+
+CompressionSpec read_compression_spec(ConfigReader& cfg) {
+  CompressionSpec s;
+  s.dimension = static_cast<int>(cfg.get_int("run.dimension", 2, Range::closed(2, 3)));
+  const bool two = s.dimension == 2;
+  s.dt = cfg.get_double("run.dt", 0.0, Range::non_negative());
+  s.dt_safety = cfg.get_double("run.dt_safety", s.dt_safety, Range{0.0, 1.0, true, false});
+  s.seed = static_cast<std::uint64_t>(cfg.get_int("run.seed", 1, Range::non_negative()));
+  s.output_every = static_cast<std::uint64_t>(cfg.get_int("run.output_every", 500, Range::at_least(1)));
+  s.snapshot_every = cfg.get_double("run.snapshot_every", 0.01, Range::non_negative());
+  s.vtk = cfg.get_bool("run.vtk", true);
+  s.skin_fraction = cfg.get_double("run.skin_fraction", s.skin_fraction, Range{0.0, 2.0, true, false});
+
+  s.count = static_cast<std::size_t>(cfg.get_int("specimen.count", two ? 1000 : 3000, Range::at_least(2)));
+  // Below random close packing radius expansion cannot reach the target without huge overlaps.
+  const double min_porosity = two ? 0.12 : 0.30;
+  s.porosity = cfg.get_double("specimen.porosity", two ? 0.16 : 0.36, Range{min_porosity, 0.95, false, true});
+  s.radius_ratio = cfg.get_double("specimen.radius_ratio", 2.0, Range::closed(1.0, 10.0));
+  s.height = cfg.get_double("specimen.height", two ? 0.1 : 100.0, Range::positive());
+  s.width = cfg.get_double("specimen.width", two ? 0.05 : 50.0, Range::positive());
+  s.initial_radius_fraction =
+      cfg.get_double("specimen.initial_radius_fraction", two ? 0.7 : 0.75, Range{0.0, 1.0, true, false});
+  s.prep_friction = cfg.get_double("specimen.prep_friction", 0.0, Range::non_negative());
+  s.expansion_steps =
+      static_cast<std::uint64_t>(cfg.get_int("specimen.expansion_steps", 4000, Range::at_least(1)));
+  s.specimen_in = cfg.get_string("specimen.file", "");
+
+  s.density = cfg.get_double("material.density", 2650.0, Range::positive());
+  s.density_scaling = cfg.get_double("material.density_scaling", 1.0, Range::positive());
+  s.local_damping = cfg.get_double("material.local_damping", 0.7, Range{0.0, 1.0, false, true});
+  s.particle = read_contact(cfg, "contact.particle", s.particle);
+  s.wall = read_contact(cfg, "contact.wall", s.wall);
+
+  s.sigma3 = cfg.get_double("servo.sigma3", 2e5, Range::positive());
+  s.relaxation = cfg.get_double("servo.relaxation", 0.5, Range{0.0, 1.0, true, true});
+  s.clamp = cfg.get_bool("servo.clamp", true);
+  s.tolerance = cfg.get_double("servo.tolerance", 0.005, Range{0.0, 1.0, true, false});
+  s.unbalanced_max = cfg.get_double("servo.unbalanced_max", 5e-3, Range::positive());
+  s.max_consolidation_steps =
+      static_cast<std::uint64_t>(cfg.get_int("servo.max_consolidation_steps", 400000, Range::at_least(1)));
+  s.check_every = static_cast<std::uint64_t>(cfg.get_int("servo.check_every", 200, Range::at_least(1)));
+  s.reequilibrate_steps =
+      static_cast<std::uint64_t>(cfg.get_int("servo.reequilibrate_steps", 20000, Range::non_negative()));
+
+  static constexpr std::array<std::string_view, 2> k2D{"rigid", "flexible"};
+  static constexpr std::array<std::string_view, 3> k3D{"rigid", "wra", "wsa"};
+  const std::string b = two ? cfg.get_string("test.boundary", "flexible", k2D)
+                            : cfg.get_string("test.boundary", "wra", k3D);
+  s.boundary = b == "rigid" ? BoundaryKind::Rigid
+               : b == "flexible" ? BoundaryKind::Flexible
+               : b == "wra" ? BoundaryKind::Wra
+                            : BoundaryKind::Wsa;
+  s.layers = static_cast<int>(cfg.get_int("test.layers", 15, Range::closed(1, 1000)));
+  s.nodes_per_ring = static_cast<int>(cfg.get_int("test.nodes_per_ring", 30, Range::closed(6, 1000)));
+  static constexpr std::array<std::string_view, 2> kWeights{"constant", "length"};
+  s.weights = cfg.get_string("test.weights", "constant", kWeights) == "length" ? NodeWeights::Length
+                                                                                : NodeWeights::Constant;
+  s.strain_rate = cfg.get_double("test.strain_rate", 1.0, Range::positive());
+  s.target_strain = cfg.get_double("test.target_strain", two ? 0.1 : 0.15, Range{0.0, 0.5, true, false});
+  cfg.declare("study");  // sweeps (flexdem study) read it themselves
+  return s;
+}
+
+}  // namespace flexdem

@@ -1,0 +1,95 @@
+// The cell grid with a Verlet skin finds exactly the pairs brute force finds.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "engine/simulation.hpp"
+
+namespace flexdem {
+namespace {
+
+/// Random polydisperse cloud (radius ratio 2) in a cube/square of side `box`.
+template <int Dim>
+void random_cloud(ParticleStore<Dim>& p, std::size_t n, double rmin, double box, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    Vec<Dim> x;
+    for (int d = 0; d < Dim; ++d) x[d] = box * u(rng);
+    p.add(i, x, rmin * (1.0 + u(rng)), 2650.0);
+  }
+}
+
+template <int Dim>
+std::pair<std::size_t, std::size_t> brute_force(const ParticleStore<Dim>& p, double skin) {
+  std::size_t within = 0, touching = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::size_t j = i + 1; j < p.size(); ++j) {
+      const double d = norm(p.position[i] - p.position[j]);
+      within += d < p.radius[i] + p.radius[j] + skin ? 1 : 0;
+      touching += d < p.radius[i] + p.radius[j] ? 1 : 0;
+    }
+  return {within, touching};
+}
+
+template <int Dim>
+void grid_equals_brute_force(std::size_t n, double box) {
+  SimulationSettings<Dim> s;
+  s.contact.skin = 0.05;
+  Simulation<Dim> sim(s);
+  random_cloud(sim.particles(), n, 0.1, box, 42);
+  sim.initialize();
+  sim.contacts().update(sim.particles(), sim.walls());
+  sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+  const auto [within, touching] = brute_force(sim.particles(), 0.05);
+  ASSERT_GT(touching, 100u);
+  EXPECT_EQ(sim.contacts().candidate_pairs(), within);
+  EXPECT_EQ(sim.contacts().stats().particle_contacts, touching);
+}
+
+TEST(BroadPhase, CellGridFindsTheSamePairsAsBruteForce2D) { grid_equals_brute_force<2>(3000, 6.0); }
+TEST(BroadPhase, CellGridFindsTheSamePairsAsBruteForce3D) { grid_equals_brute_force<3>(3000, 2.5); }
+
+TEST(BroadPhase, RebuildsOnlyWhenTheSkinIsUsedUp) {
+  SimulationSettings<3> s;
+  s.contact.skin = 0.02;
+  s.motion.local_damping = 0.0;
+  s.dt = 1e-5;
+  Simulation<3> sim(s);
+  sim.particles().add(0, Vec3{{0, 0, 0}}, 0.1, 2650.0);
+  sim.particles().add(1, Vec3{{1, 0, 0}}, 0.1, 2650.0);
+  sim.particles().velocity[0][0] = 1.0;  // 1e-5 m per step: half the skin in 1000 steps
+  sim.initialize();
+  sim.run(999);
+  EXPECT_EQ(sim.contacts().stats().rebuilds, 1u);
+  sim.run(3);
+  EXPECT_EQ(sim.contacts().stats().rebuilds, 2u);
+}
+
+TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
+  SimulationSettings<2> s;
+  s.motion.local_damping = 0.0;
+  Simulation<2> sim(s);
+  auto& p = sim.particles();
+  p.add(10, Vec2{{0, 0}}, 0.1, 2650.0);
+  p.add(3, Vec2{{0.199, 0}}, 0.1, 2650.0);
+  p.add(7, Vec2{{5, 5}}, 0.1, 2650.0);
+  p.fixed = {1, 1, 1};
+  p.velocity[1][1] = 0.01;  // fixed particles still carry velocity into the contact law
+  sim.initialize();
+  sim.run(5);
+  const auto* h = sim.contacts().find_history(p, 10, 3);
+  ASSERT_NE(h, nullptr);
+  const Vec2 before = h->shear_force;
+  ASSERT_GT(norm(before), 0.0);
+  p.swap_slots(0, 2);  // particle 10 now lives in slot 2
+  ASSERT_EQ(p.id[2], 10u);
+  sim.contacts().request_rebuild();
+  sim.contacts().update(p, sim.walls());
+  const auto* after = sim.contacts().find_history(p, 10, 3);
+  ASSERT_NE(after, nullptr);
+  EXPECT_EQ(after->shear_force, before);
+}
+
+}  // namespace
+}  // namespace flexdem

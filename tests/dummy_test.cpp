@@ -1,2 +1,0 @@
-#include <gtest/gtest.h>
-TEST(Dummy, X) { EXPECT_EQ(1, 1); }
