@@ -12,7 +12,7 @@ namespace flexdem {
 namespace {
 
 Vec3 horizontal(const Vec3& x) { return Vec3{{x[0], x[1], 0.0}}; }
-double horizontal_radius(const Vec3& x) { return std::hypot(x[0], x[1]); }
+double horizontal_radius(const Vec3& x) { return std::sqrt(x[0] * x[0] + x[1] * x[1]); }
 
 }  // namespace
 

@@ -90,10 +90,13 @@ template <int Dim>
 bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   bool need = stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size();
   if (!need) {
-    double d2max = 0.0;
-    for (std::size_t i = 0; i < particles.size(); ++i)
+    // Displacement plus radius growth (radius expansion) since the lists were built.
+    double d2max = 0.0, grown = 0.0;
+    for (std::size_t i = 0; i < particles.size(); ++i) {
       d2max = std::max(d2max, norm2(particles.position[i] - pos_at_build_[i]));
-    const double dmax = std::sqrt(d2max);
+      grown = std::max(grown, particles.radius[i] - radius_at_build_[i]);
+    }
+    const double dmax = std::sqrt(d2max) + grown;
     need = 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
   }
   if (need) rebuild(particles, walls);
@@ -201,6 +204,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
 
   pos_at_build_ = particles.position;
+  radius_at_build_ = particles.radius;
   walls.reset_motion();
   walls_version_ = walls.version();
   stale_ = false;

@@ -115,6 +115,7 @@ class ContactSystem {
   std::vector<ParticleId> wall_ids_;
 
   std::vector<V> pos_at_build_;
+  std::vector<double> radius_at_build_;
   std::uint64_t walls_version_ = ~std::uint64_t{0};
 
   Saved restored_;

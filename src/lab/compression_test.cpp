@@ -78,6 +78,7 @@ class Runner {
       consolidate();
     }
     summary_.porosity_after_consolidation = porosity();
+    summary_.consolidated = consolidated_;
     replace_boundary();
     shear();
     finish();
@@ -142,6 +143,13 @@ class Runner {
                                                            .ratio = spec_.radius_ratio,
                                                            .seed = spec_.seed});
     add_particles(cloud);
+    // The sampled radii miss the expected mean: scale the final radii so that the
+    // expansion lands exactly on the target porosity.
+    double solid = 0.0;
+    for (const auto& c : cloud) solid += ParticleStore<Dim>::particle_volume(c.radius / spec_.initial_radius_fraction);
+    const double exact = std::pow((1.0 - spec_.porosity) * region.volume() / solid, 1.0 / Dim);
+    rmin_ *= exact;
+    d50_ *= exact;
     build_walls(spec_.height, 0.5 * spec_.width);
     rigid_->set_servo(false);
     platens_->hold();
@@ -149,7 +157,8 @@ class Runner {
     sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
     sim_.initialize();
     // Radius expansion: a geometric growth to the target radii, then relaxation.
-    const double growth = std::pow(1.0 / spec_.initial_radius_fraction, 1.0 / static_cast<double>(spec_.expansion_steps));
+    const double growth =
+        std::pow(exact / spec_.initial_radius_fraction, 1.0 / static_cast<double>(spec_.expansion_steps));
     auto& p = sim_.particles();
     for (std::uint64_t k = 0; k < spec_.expansion_steps; ++k) {
       for (std::size_t i = 0; i < p.size(); ++i) {
@@ -160,7 +169,6 @@ class Runner {
       step();
       if (k % spec_.check_every == 0) report(static_cast<double>(k) / spec_.expansion_steps);
     }
-    for (std::size_t i = 0; i < p.size(); ++i) p.radius[i] = std::max(p.radius[i], 0.0);
     sim_.initialize();  // dt for the grown particles (their mass is larger now)
     log(fmt::format("prepare: {} particles, rmin {:.6g} m, d50 {:.6g} m, porosity {:.4f}, dt {:.4g} s", p.size(),
                     rmin_, d50_, porosity(), sim_.dt()));
@@ -272,7 +280,12 @@ class Runner {
     const auto& W = sim_.walls();
     h0_ = platen_gap(W, platen_ids_);
     v0_ = lateral_->enclosed_volume(W);
-    platens_->strain(0.5 * spec_.strain_rate * h0_);
+    strain_rate_ = spec_.strain_rate > 0.0
+                       ? spec_.strain_rate
+                       : spec_.inertial_number / (d50_ * std::sqrt(density() / spec_.sigma3));
+    log(fmt::format("shear: strain rate {:.4g} /s (inertial number {:.3g} at p = sigma3), H0 = {:.6g} m",
+                    strain_rate_, strain_rate_ * d50_ * std::sqrt(density() / spec_.sigma3), h0_));
+    platens_->strain(0.5 * strain_rate_ * h0_);
     const auto start = Clock::now();
     const std::uint64_t first = sim_.step_index();
     table2_start_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
@@ -321,16 +334,39 @@ class Runner {
     for (std::size_t i = 0; i < p.n_local; ++i) solid += ParticleStore<Dim>::particle_volume(p.radius[i]);
     return 1.0 - solid / lateral_->enclosed_volume(sim_.walls());
   }
-  std::size_t escaped() const {
+  /// Particles whose centre is outside the boundary (beyond a platen or outside the lateral
+  /// boundary, SPEC section 4). One still held by the wall it sank into (the particle-wall
+  /// stiffness of Table 1 lets a force chain push a centre past a platen plane at the x1000 3D
+  /// scale) is counted in beyond_wall_; one outside and touching nothing has escaped.
+  std::size_t escaped() {
     const auto& W = sim_.walls();
+    const auto& p = sim_.particles();
     const double z0 = W.plane_of(platen_ids_.bottom).point[Dim - 1];
     const double z1 = W.plane_of(platen_ids_.top).point[Dim - 1];
-    std::size_t n = 0;
-    const auto& p = sim_.particles();
+    std::vector<char> held(p.n_local, 0);
+    sim_.contacts().for_each_wall_contact([&](std::size_t slot, PieceId, const V&, double) {
+      if (slot < held.size()) held[slot] = 1;
+    });
+    std::size_t n = 0, beyond = 0;
     for (std::size_t i = 0; i < p.n_local; ++i) {
       const V& x = p.position[i];
-      if (x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x)) ++n;
+      if (!(x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x))) continue;
+      if (held[i]) {
+        ++beyond;
+        continue;
+      }
+      if (n == 0 && !escape_logged_) {
+        double rh2 = 0.0;
+        for (int d = 0; d < Dim - 1; ++d) rh2 += x[d] * x[d];
+        escape_logged_ = true;
+        log(fmt::format("ESCAPE at step {}: particle {} (r = {:.4g} m) at horizontal distance {:.6g} m from the "
+                        "axis, axial {:.6g} m (platens {:.6g} .. {:.6g} m), touching no wall",
+                        sim_.step_index(), p.id[i], p.radius[i], std::sqrt(rh2), x[Dim - 1], z0, z1));
+      }
+      ++n;
     }
+    beyond_wall_ = beyond;
+    summary_.beyond_wall_max = std::max(summary_.beyond_wall_max, beyond);
     return n;
   }
 
@@ -348,7 +384,7 @@ class Runner {
     const double coordination = n > 0 ? 2.0 * static_cast<double>(st.particle_contacts) / n : 0.0;
     const double mean_p = (r.sigma1 + (Dim - 1) * r.sigma3) / Dim;
     const double inertial =
-        stage_ == "shear" && mean_p > 0.0 ? spec_.strain_rate * d50_ * std::sqrt(density() / mean_p) : 0.0;
+        stage_ == "shear" && mean_p > 0.0 ? strain_rate_ * d50_ * std::sqrt(density() / mean_p) : 0.0;
     const std::size_t esc = escaped();
     summary_.escaped_particles = std::max(summary_.escaped_particles, esc);
     summary_.inertial_number_max = std::max(summary_.inertial_number_max, inertial);
@@ -362,7 +398,8 @@ class Runner {
                      CsvTable::num(r.q), CsvTable::num(coordination), CsvTable::num(sim_.unbalanced_force_ratio()),
                      CsvTable::num(inertial), std::to_string(esc), CsvTable::num(wall_s),
                      CsvTable::num(platen_gap(W, platen_ids_)), CsvTable::num(vol), CsvTable::num(porosity()),
-                     std::to_string(st.particle_contacts), std::to_string(st.wall_contacts)});
+                     std::to_string(st.particle_contacts), std::to_string(st.wall_contacts),
+                     std::to_string(beyond_wall_)});
     if (with_pieces) {
       for (const auto& pc : lateral_->pieces(W, sim_.contacts(), sim_.particles()))
         pieces_.add_row({std::to_string(sim_.step_index()), CsvTable::num(eps), std::to_string(pc.piece),
@@ -424,6 +461,7 @@ class Runner {
     if constexpr (Dim == 2) {
       if (const auto* chain = dynamic_cast<const FlexibleChain*>(lateral_)) {
         summary_.bulge = chain->bulge(W);
+        summary_.active_pieces = static_cast<std::size_t>(chain->active_segments());
         events = chain->events;
       }
     } else {
@@ -455,6 +493,7 @@ class Runner {
         .set("final_axial_strain", axial_strain())
         .set("final_volumetric_strain", summary_.final_volumetric_strain)
         .set("escaped_particles", summary_.escaped_particles)
+        .set("beyond_wall_max", summary_.beyond_wall_max)
         .set("steps", summary_.steps)
         .set("shear_steps", summary_.shear_steps)
         .set("seconds_per_10k_steps", summary_.seconds_per_10k_steps)
@@ -467,7 +506,7 @@ class Runner {
         .set("dt", sim_.dt())
         .set("rmin", rmin_)
         .set("d50", d50_)
-        .set("strain_rate", spec_.strain_rate)
+        .set("strain_rate", strain_rate_)
         .set("servo_clamped_steps", lateral_->clamped_steps)
         .set("wall_seconds", std::chrono::duration<double>(Clock::now() - t_start_).count());
     write_file_atomic(dir_ / "summary.json", j.str());
@@ -478,7 +517,7 @@ class Runner {
                                   "  pieces at end            {:10.4f} +- {:.4f} kPa\n"
                                   "  peak q                   {:10.4f} kPa at axial strain {:.4f}\n"
                                   "  final volumetric strain  {:10.6f}\n"
-                                  "  escaped particles        {:10d}\n"
+                                  "  escaped particles        {:10d}  (centres past a wall but held by it: {})\n"
                                   "  steps                    {:10d}  ({:.3f} s per 10,000 steps in shear)\n"
                                   "  max inertial number      {:10.3g}\n",
                                   FLEXDEM_VERSION, Dim, boundary_name(spec_.boundary), sim_.particles().n_local,
@@ -487,7 +526,8 @@ class Runner {
                                   summary_.sigma3_piece_mean_start / 1e3, summary_.sigma3_piece_std_start / 1e3,
                                   summary_.sigma3_piece_mean_end / 1e3, summary_.sigma3_piece_std_end / 1e3,
                                   summary_.peak_q / 1e3, summary_.axial_strain_at_peak,
-                                  summary_.final_volumetric_strain, summary_.escaped_particles, summary_.steps,
+                                  summary_.final_volumetric_strain, summary_.escaped_particles, summary_.beyond_wall_max,
+                                  summary_.steps,
                                   summary_.seconds_per_10k_steps, summary_.inertial_number_max));
     flush();
   }
@@ -500,15 +540,19 @@ class Runner {
   Platens<Dim>* platens_ = nullptr;
   RigidLateral<Dim>* rigid_ = nullptr;
   LateralBoundary<Dim>* lateral_ = nullptr;
+  double strain_rate_ = 0.0;
   double rmin_ = 0.0, d50_ = 0.0, h0_ = 0.0, v0_ = 0.0, last_worst_ = 0.0;
   bool consolidated_ = false;
+  bool escape_logged_ = false;
+  std::size_t beyond_wall_ = 0;
   std::string stage_ = "prepare";
   std::string log_;
   CompressionSummary summary_;
   PieceStats table2_start_, table2_end_;
   CsvTable series_{{"step", "time", "stage", "axial_strain", "volumetric_strain", "sigma1", "sigma3", "q",
                     "coordination_number", "unbalanced_force_ratio", "inertial_number", "escaped",
-                    "wall_seconds", "height", "volume", "porosity", "particle_contacts", "wall_contacts"}};
+                    "wall_seconds", "height", "volume", "porosity", "particle_contacts", "wall_contacts",
+                    "beyond_wall"}};
   CsvTable pieces_{{"step", "axial_strain", "piece", "z_center", "pressure", "side", "in_contact"}};
   PvdCollection pvd_particles_, pvd_walls_;
   int snapshots_ = 0;

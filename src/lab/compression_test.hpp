@@ -62,7 +62,8 @@ struct CompressionSpec {
   NodeWeights weights = NodeWeights::Constant;
   std::uint64_t reequilibrate_steps = 20000;  // at most, after replacement
   // shearing
-  double strain_rate = 1.0;            // [1/s]
+  double strain_rate = 0.0;            // [1/s]; 0: from the inertial number
+  double inertial_number = 1e-4;       // I = rate d50 sqrt(rho / sigma3) when strain_rate = 0
   double target_strain = 0.1;
   // output
   std::uint64_t output_every = 500;    // steps between series rows
@@ -76,12 +77,15 @@ struct CompressionSummary {
   double sigma3_piece_mean_end = 0.0, sigma3_piece_std_end = 0.0;
   double peak_q = 0.0, axial_strain_at_peak = 0.0;
   double final_volumetric_strain = 0.0;
-  std::size_t escaped_particles = 0;
+  std::size_t escaped_particles = 0;   // centre outside the boundary and touching no wall (max over the run)
+  std::size_t beyond_wall_max = 0;     // centre past a wall plane but still pushed back by it
   std::uint64_t steps = 0, shear_steps = 0;
   double seconds_per_10k_steps = 0.0;
   double inertial_number_max = 0.0;
   double porosity_after_consolidation = 0.0;
-  double bulge = 0.0;
+  double bulge = 0.0;                  // max - min outward displacement of the boundary nodes [m]
+  bool consolidated = false;           // every wall reached the tolerance
+  std::size_t active_pieces = 0;       // 2D chain: segments left at the end
 };
 
 /// Receives progress: stage, axial strain, steps per second, fraction done of the stage.

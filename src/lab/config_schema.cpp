@@ -79,7 +79,8 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   static constexpr std::array<std::string_view, 2> kWeights{"constant", "length"};
   s.weights = cfg.get_string("test.weights", "constant", kWeights) == "length" ? NodeWeights::Length
                                                                                 : NodeWeights::Constant;
-  s.strain_rate = cfg.get_double("test.strain_rate", 1.0, Range::positive());
+  s.strain_rate = cfg.get_double("test.strain_rate", 0.0, Range::non_negative());
+  s.inertial_number = cfg.get_double("test.inertial_number", 1e-4, Range{0.0, 1e-2, true, false});
   s.target_strain = cfg.get_double("test.target_strain", two ? 0.1 : 0.15, Range{0.0, 0.5, true, false});
   cfg.declare("study");  // sweeps (flexdem study) read it themselves
   return s;

@@ -1,0 +1,139 @@
+// End-to-end biaxial and triaxial tests on small specimens (the presets, shortened where slow).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <map>
+
+#include "io/csv.hpp"
+#include "lab/config_schema.hpp"
+
+namespace flexdem {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct LabRun {
+  CompressionSpec spec;
+  CompressionSummary summary;
+  fs::path dir;
+};
+
+LabRun run_preset(const std::string& preset, const std::string& name, const std::vector<std::string>& sets) {
+  auto cfg = ConfigReader::from_file(fs::path(FLEXDEM_SOURCE_DIR) / "configs" / preset);
+  for (const auto& s : sets) cfg.apply_override(s);
+  cfg.apply_override("run.vtk=false");
+  LabRun r;
+  r.spec = read_compression_spec(cfg);
+  cfg.check_unknown_keys();
+  r.dir = fs::temp_directory_path() / ("flexdem_test_" + name);
+  fs::remove_all(r.dir);
+  r.summary = run_compression_test(r.spec, r.dir, cfg.resolved_toml());
+  return r;
+}
+
+const LabRun& biaxial_flexible() {
+  static const LabRun r = run_preset("biaxial-small.toml", "biaxial_flexible", {});
+  return r;
+}
+
+TEST(BiaxialSmall, AllFourServoWallsConvergeToSigma3DuringConsolidation) {
+  EXPECT_TRUE(biaxial_flexible().summary.consolidated);
+  // the rows of the consolidation stage end near the target on both platens and walls
+  const CsvData s = read_csv(biaxial_flexible().dir / "series.csv");
+  const std::size_t stage = s.column("stage"), sigma1 = s.column("sigma1"), sigma3 = s.column("sigma3");
+  std::size_t last = 0;
+  for (std::size_t k = 0; k < s.rows.size(); ++k)
+    if (s.rows[k][stage] == "consolidate") last = k;
+  EXPECT_NEAR(s.number(last, sigma1), 2e5, 0.01 * 2e5);
+  EXPECT_NEAR(s.number(last, sigma3), 2e5, 0.01 * 2e5);
+}
+
+TEST(BiaxialSmall, FlexibleBoundaryHoldsSigma3WithinOnePercentDuringShear) {
+  const auto& r = biaxial_flexible();
+  EXPECT_NEAR(r.summary.sigma3_mean_shear, r.spec.sigma3, 0.01 * r.spec.sigma3);
+  const CsvData s = read_csv(r.dir / "series.csv");
+  const std::size_t stage = s.column("stage"), sigma3 = s.column("sigma3");
+  for (std::size_t k = 0; k < s.rows.size(); ++k) {
+    if (s.rows[k][stage] != "shear") continue;
+    EXPECT_NEAR(s.number(k, sigma3), r.spec.sigma3, 0.05 * r.spec.sigma3) << k;
+  }
+}
+
+TEST(BiaxialSmall, NoParticleEverEscapesAndTheTestReachesTenPercent) {
+  const auto& r = biaxial_flexible();
+  EXPECT_EQ(r.summary.escaped_particles, 0u);
+  const CsvData s = read_csv(r.dir / "series.csv");
+  EXPECT_GE(s.number(s.rows.size() - 1, s.column("axial_strain")), 0.1);
+  EXPECT_GT(r.summary.peak_q, 0.2 * r.spec.sigma3);
+}
+
+TEST(BiaxialSmall, ChainStaysClosedFromPlatenToPlatenAfterNodeElimination) {
+  const auto& r = biaxial_flexible();
+  const CsvData p = read_csv(r.dir / "pieces.csv");
+  const std::size_t step = p.column("step"), side = p.column("side"), z = p.column("z_center");
+  const std::string last = p.rows.back()[step];
+  std::map<int, std::vector<double>> heights;
+  for (std::size_t k = 0; k < p.rows.size(); ++k)
+    if (p.rows[k][step] == last) heights[static_cast<int>(p.number(k, side))].push_back(p.number(k, z));
+  ASSERT_EQ(heights.size(), 2u);
+  std::size_t total = 0;
+  for (const auto& [s, zs] : heights) {
+    ASSERT_FALSE(zs.empty());
+    for (std::size_t k = 1; k < zs.size(); ++k) EXPECT_GT(zs[k], zs[k - 1]);  // ordered bottom to top
+    total += zs.size();
+  }
+  EXPECT_EQ(total, r.summary.active_pieces);
+  EXPECT_GT(r.summary.bulge, 0.0);  // the flexible boundary deforms
+}
+
+TEST(BiaxialSmall, RigidBoundaryStaysStraightAndReportsFifteenBinsPerSide) {
+  const LabRun r = run_preset("biaxial-small.toml", "biaxial_rigid",
+                           {"test.boundary=rigid", "test.target_strain=0.02", "specimen.count=400"});
+  EXPECT_TRUE(r.summary.consolidated);
+  EXPECT_EQ(r.summary.escaped_particles, 0u);
+  EXPECT_DOUBLE_EQ(r.summary.bulge, 0.0);
+  EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.01 * 2e5);
+  const CsvData p = read_csv(r.dir / "pieces.csv");
+  const std::string first = p.rows.front()[p.column("step")];
+  std::size_t bins = 0;
+  for (const auto& row : p.rows) bins += row[p.column("step")] == first ? 1 : 0;
+  EXPECT_EQ(bins, 30u);
+}
+
+TEST(TriaxialSmall, WallRingAlgorithmHoldsSigma3AndLosesNoParticle) {
+  const LabRun r = run_preset("triaxial-small.toml", "triaxial_wra",
+                           {"specimen.count=800", "test.target_strain=0.02", "test.inertial_number=1e-3"});
+  EXPECT_TRUE(r.summary.consolidated);
+  EXPECT_EQ(r.summary.escaped_particles, 0u);
+  EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.01 * 2e5);
+  EXPECT_LT(r.summary.sigma3_piece_std_start, 0.01 * 2e5);
+}
+
+TEST(ConfigErrors, AnImpossiblePorosityIsRefusedNamingTheKeyAndRange) {
+  auto cfg = ConfigReader::from_string("[specimen]\nporosity = 0.05\n");
+  try {
+    read_compression_spec(cfg);
+    FAIL();
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("specimen.porosity"), std::string::npos) << m;
+    EXPECT_NE(m.find("0.12"), std::string::npos) << m;
+  }
+}
+
+TEST(ConfigErrors, NegativeStiffnessAndUnknownKeysAreRefused) {
+  auto cfg = ConfigReader::from_string("[contact.particle]\nkn = -1\n");
+  EXPECT_THROW(read_compression_spec(cfg), InputError);
+  auto typo = ConfigReader::from_string("[servo]\nsigma_3 = 1e5\n");
+  read_compression_spec(typo);
+  try {
+    typo.check_unknown_keys();
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("servo.sigma_3"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace flexdem
