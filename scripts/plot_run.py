@@ -34,6 +34,22 @@ def shear_rows(run):
     return [r for r in read_csv(os.path.join(run, "series.csv")) if r["stage"] == "shear"]
 
 
+def versus_strain(runs, out, column, scale, ylabel, name):
+    """One series.csv column against axial strain during shearing, every run overlaid."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for run in runs:
+        rows = shear_rows(run)
+        ax.plot([100 * float(r["axial_strain"]) for r in rows], [scale * float(r[column]) for r in rows],
+                label=label_of(run))
+    ax.set_xlabel("axial strain [%]")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, name), dpi=120)
+    plt.close(fig)
+
+
 def main(runs):
     out = os.path.join(runs[0], "plots")
     os.makedirs(out, exist_ok=True)
@@ -55,29 +71,8 @@ def main(runs):
     fig.savefig(os.path.join(out, "stress_strain.png"), dpi=120)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for run in runs:
-        rows = shear_rows(run)
-        ax.plot(col(rows, "axial_strain", 100), col(rows, "sigma3", 1e-3), label=label_of(run))
-    ax.set_xlabel("axial strain [%]")
-    ax.set_ylabel("confining pressure sigma3 [kPa]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "confining_pressure.png"), dpi=120)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for run in runs:
-        rows = shear_rows(run)
-        ax.plot(col(rows, "axial_strain", 100), col(rows, "coordination_number"), label=label_of(run))
-    ax.set_xlabel("axial strain [%]")
-    ax.set_ylabel("coordination number")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "coordination.png"), dpi=120)
-    plt.close(fig)
+    versus_strain(runs, out, "sigma3", 1e-3, "confining pressure sigma3 [kPa]", "confining_pressure.png")
+    versus_strain(runs, out, "coordination_number", 1.0, "coordination number", "coordination.png")
 
     # pressure profile along the height at the first and last recorded strain (Figs. 13-14)
     fig, ax = plt.subplots(figsize=(5, 6))

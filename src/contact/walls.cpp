@@ -6,13 +6,10 @@
 namespace flexdem {
 
 template <int Dim>
-PieceId Walls<Dim>::add_plane(const Plane<Dim>& plane, std::uint16_t group, std::uint16_t material) {
-  Plane<Dim> p = plane;
-  p.normal = p.normal / norm(p.normal);
-  planes_.push_back(p);
+PieceId Walls<Dim>::push_piece(PieceKind kind, std::uint32_t index, std::uint16_t group, std::uint16_t material) {
   Piece<Dim> piece;
-  piece.kind = PieceKind::Plane;
-  piece.plane = static_cast<std::uint32_t>(planes_.size() - 1);
+  piece.kind = kind;
+  piece.plane = index;
   piece.group = group;
   piece.material = material;
   pieces_.push_back(piece);
@@ -22,17 +19,17 @@ PieceId Walls<Dim>::add_plane(const Plane<Dim>& plane, std::uint16_t group, std:
 }
 
 template <int Dim>
+PieceId Walls<Dim>::add_plane(const Plane<Dim>& plane, std::uint16_t group, std::uint16_t material) {
+  Plane<Dim> p = plane;
+  p.normal = p.normal / norm(p.normal);
+  planes_.push_back(p);
+  return push_piece(PieceKind::Plane, static_cast<std::uint32_t>(planes_.size() - 1), group, material);
+}
+
+template <int Dim>
 PieceId Walls<Dim>::add_cylinder(const Cylinder& c, std::uint16_t group, std::uint16_t material) {
   cylinders_.push_back(c);
-  Piece<Dim> piece;
-  piece.kind = PieceKind::Cylinder;
-  piece.plane = static_cast<std::uint32_t>(cylinders_.size() - 1);
-  piece.group = group;
-  piece.material = material;
-  pieces_.push_back(piece);
-  loads_.push_back({});
-  touch();
-  return static_cast<PieceId>(pieces_.size() - 1);
+  return push_piece(PieceKind::Cylinder, static_cast<std::uint32_t>(cylinders_.size() - 1), group, material);
 }
 
 template <int Dim>
@@ -45,15 +42,9 @@ NodeId Walls<Dim>::add_node(const V& position) {
 
 template <int Dim>
 PieceId Walls<Dim>::add_piece(std::array<NodeId, Dim> nodes, std::uint16_t group, std::uint16_t material) {
-  Piece<Dim> piece;
-  piece.kind = Dim == 2 ? PieceKind::Segment : PieceKind::Triangle;
-  for (int i = 0; i < Dim; ++i) piece.nodes[i] = nodes[i];
-  piece.group = group;
-  piece.material = material;
-  pieces_.push_back(piece);
-  loads_.push_back({});
-  touch();
-  return static_cast<PieceId>(pieces_.size() - 1);
+  const PieceId id = push_piece(Dim == 2 ? PieceKind::Segment : PieceKind::Triangle, 0, group, material);
+  for (int i = 0; i < Dim; ++i) pieces_[id].nodes[i] = nodes[i];
+  return id;
 }
 
 template <int Dim>

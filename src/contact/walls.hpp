@@ -112,6 +112,8 @@ class Walls {
   V point_velocity(PieceId p, const V& x) const;
 
  private:
+  PieceId push_piece(PieceKind kind, std::uint32_t index, std::uint16_t group, std::uint16_t material);
+
   std::vector<Plane<Dim>> planes_;
   std::vector<Cylinder> cylinders_;
   std::vector<Piece<Dim>> pieces_;

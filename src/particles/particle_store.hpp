@@ -89,38 +89,20 @@ struct ParticleStore {
     return r;
   }
 
-  /// Exchanges two slots (spatial sorting); identities travel with the particles.
-  void swap_slots(std::size_t a, std::size_t b) {
-    std::swap(id[a], id[b]);
-    std::swap(material[a], material[b]);
-    std::swap(radius[a], radius[b]);
-    std::swap(mass[a], mass[b]);
-    std::swap(inertia[a], inertia[b]);
-    std::swap(position[a], position[b]);
-    std::swap(velocity[a], velocity[b]);
-    std::swap(omega[a], omega[b]);
-    std::swap(rotation[a], rotation[b]);
-    std::swap(reference[a], reference[b]);
-    std::swap(force[a], force[b]);
-    std::swap(moment[a], moment[b]);
-    std::swap(fixed[a], fixed[b]);
+  /// Calls f on every per-particle array (one place that lists them all).
+  template <class F>
+  void for_each_array(F&& f) {
+    f(id), f(material), f(radius), f(mass), f(inertia), f(position), f(velocity);
+    f(omega), f(rotation), f(reference), f(force), f(moment), f(fixed);
   }
 
-  /// Moves slot `from` into slot `to` (used by sorting and removal).
+  /// Exchanges two slots (spatial sorting); identities travel with the particles.
+  void swap_slots(std::size_t a, std::size_t b) {
+    for_each_array([&](auto& v) { std::swap(v[a], v[b]); });
+  }
+  /// Copies slot `from` into slot `to` (sorting, removal).
   void copy_slot(std::size_t to, std::size_t from) {
-    id[to] = id[from];
-    material[to] = material[from];
-    radius[to] = radius[from];
-    mass[to] = mass[from];
-    inertia[to] = inertia[from];
-    position[to] = position[from];
-    velocity[to] = velocity[from];
-    omega[to] = omega[from];
-    rotation[to] = rotation[from];
-    reference[to] = reference[from];
-    force[to] = force[from];
-    moment[to] = moment[from];
-    fixed[to] = fixed[from];
+    for_each_array([&](auto& v) { v[to] = v[from]; });
   }
 };
 
