@@ -54,6 +54,8 @@ class Simulation {
   void initialize();
   void step();
   void run(std::uint64_t steps);
+  /// The user's step [s] for the next initialize(); 0: automatic.
+  void set_requested_dt(double dt) { settings_.dt = dt; }
 
   double dt() const { return dt_; }
   double time() const { return time_; }

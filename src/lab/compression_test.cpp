@@ -18,6 +18,7 @@
 #include "io/packing.hpp"
 #include "io/vtk.hpp"
 #include "lab/generate.hpp"
+#include "particles/particle_store.hpp"
 
 namespace flexdem {
 
@@ -66,6 +67,7 @@ class Runner {
       : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)) {}
 
   CompressionSummary run(const std::string& resolved_config) {
+    check_user_dt();  // bad input fails before anything is written
     fs::create_directories(dir_);
     write_file_atomic(dir_ / "config.toml", resolved_config);
     t_start_ = Clock::now();
@@ -94,6 +96,30 @@ class Runner {
     out.dt = s.dt;
     out.dt_safety = s.dt_safety;
     return out;
+  }
+
+  /// A user dt must be stable for the smallest particle of the specimen.
+  void check_user_dt() const {
+    if (spec_.dt <= 0.0) return;
+    double rmin = 0.0;
+    if (!spec_.specimen_in.empty()) {
+      rmin = 1e300;
+      for (const auto& r : read_packing<Dim>(spec_.specimen_in)) rmin = std::min(rmin, r.r);
+    } else {
+      const double volume = Dim == 2 ? spec_.height * spec_.width : kPi * 0.25 * spec_.width * spec_.width * spec_.height;
+      // the exact-porosity rescaling moves rmin by a few percent at most: stay on the safe side
+      rmin = 0.95 * rmin_for_porosity<Dim>(spec_.count, volume, spec_.porosity, spec_.radius_ratio);
+    }
+    ParticleStore<Dim> one;
+    one.add(0, V{}, rmin, density());
+    ContactSettings c;
+    c.particle = spec_.particle;
+    c.wall = {spec_.wall};
+    const double stable = stable_step(one, c).value();
+    if (spec_.dt > stable)
+      throw InputError(fmt::format("run.dt = {:.6g} s is above the stable time step {:.6g} s of the smallest "
+                                   "particle (r = {:.4g} m): must be in (0, {:.6g}]",
+                                   spec_.dt, stable, rmin, stable));
   }
 
   // ---- stages -------------------------------------------------------------
@@ -155,6 +181,7 @@ class Runner {
     platens_->hold();
     set_friction(spec_.prep_friction, spec_.prep_friction);
     sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.set_requested_dt(0.0);  // automatic while the particles are small and light
     sim_.initialize();
     // Radius expansion: a geometric growth to the target radii, then relaxation.
     const double growth =
@@ -169,6 +196,7 @@ class Runner {
       step();
       if (k % spec_.check_every == 0) report(static_cast<double>(k) / spec_.expansion_steps);
     }
+    sim_.set_requested_dt(spec_.dt);
     sim_.initialize();  // dt for the grown particles (their mass is larger now)
     log(fmt::format("prepare: {} particles, rmin {:.6g} m, d50 {:.6g} m, porosity {:.4f}, dt {:.4g} s", p.size(),
                     rmin_, d50_, porosity(), sim_.dt()));
