@@ -3,7 +3,10 @@
 
 #include <cmath>
 #include <filesystem>
+#include <cstdlib>
+#include <fstream>
 #include <map>
+#include <sys/wait.h>
 
 #include "io/csv.hpp"
 #include "lab/config_schema.hpp"
@@ -133,6 +136,41 @@ TEST(ConfigErrors, NegativeStiffnessAndUnknownKeysAreRefused) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("servo.sigma_3"), std::string::npos) << e.what();
   }
+}
+
+}  // namespace
+}  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+TEST(BadInput, ADtAboveTheStableStepFailsBeforeAnythingIsWritten) {
+  auto cfg = ConfigReader::from_file(std::filesystem::path(FLEXDEM_SOURCE_DIR) / "configs" / "biaxial-small.toml");
+  cfg.apply_override("run.dt=1.0");
+  const CompressionSpec spec = read_compression_spec(cfg);
+  const auto dir = std::filesystem::temp_directory_path() / "flexdem_test_bad_dt";
+  std::filesystem::remove_all(dir);
+  try {
+    run_compression_test(spec, dir, cfg.resolved_toml());
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("run.dt"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir));
+}
+
+TEST(BadInput, TheCommandLineExitsWithCodeTwoAndNamesTheUnknownKey) {
+  const auto dir = std::filesystem::temp_directory_path() / "flexdem_test_cli";
+  std::filesystem::remove_all(dir);
+  const std::string cmd = std::string(FLEXDEM_BINARY) + " run " + FLEXDEM_SOURCE_DIR +
+                          "/configs/biaxial-small.toml -q -o " + dir.string() + " --set servo.sigma=1 2> " +
+                          dir.string() + ".err";
+  const int status = std::system(cmd.c_str());
+  EXPECT_EQ(WEXITSTATUS(status), 2);
+  EXPECT_FALSE(std::filesystem::exists(dir));
+  std::ifstream err(dir.string() + ".err");
+  const std::string text((std::istreambuf_iterator<char>(err)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("servo.sigma"), std::string::npos) << text;
 }
 
 }  // namespace
