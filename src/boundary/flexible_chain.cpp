@@ -34,6 +34,7 @@ FlexibleChain FlexibleChain::build(Walls<2>& walls, const FlexibleChainSpec& spe
     c.seg_velocity.assign(c.segments.size(), 0.0);
     c.seg_normal.assign(c.segments.size(), Vec2{});
     c.seg_length.assign(c.segments.size(), 0.0);
+    c.seg_servo.assign(c.segments.size(), ServoState{});
   }
   return b;
 }
@@ -56,7 +57,8 @@ void FlexibleChain::control(Walls<2>& w, const ParticleStore<2>&, const StepCont
         ++inverted_pieces;  // a folded segment: counted, reported, never silently kept
       }
       const auto& load = w.load(c.segments[k]);
-      const auto out = servo_velocity<2>(servo, load.normal_force / (l * t), l * t, load.kn_sum, ctx.dt);
+      const auto out = servo_velocity<2>(servo, load.normal_force / (l * t), l * t, load.kn_sum, ctx.dt,
+                                        &c.seg_servo[k]);
       c.seg_velocity[k] = out.velocity;
       c.seg_normal[k] = n;
       c.seg_length[k] = l;

@@ -45,6 +45,7 @@ class FlexibleChain final : public LateralBoundary<2> {
     std::vector<double> seg_velocity;  // [m/s] servo velocity of each segment, outward
     std::vector<Vec2> seg_normal;      // outward unit normals
     std::vector<double> seg_length;
+    std::vector<ServoState> seg_servo;
   };
   const Chain& chain(int side) const { return side > 0 ? chains_[1] : chains_[0]; }
   /// Closed polygon: right chain bottom to top, then left chain top to bottom.

@@ -46,9 +46,10 @@ void Platens<Dim>::control(Walls<Dim>& w, const ParticleStore<Dim>&, const StepC
     case Mode::Servo: {
       const double a = cross_section(w);
       bool clamped = false;
-      for (PieceId id : {ids_.bottom, ids_.top}) {
+      for (int k = 0; k < 2; ++k) {
+        const PieceId id = k == 0 ? ids_.bottom : ids_.top;
         const auto& load = w.load(id);
-        const auto out = servo_velocity<Dim>(servo_, load.normal_force / a, a, load.kn_sum, ctx.dt);
+        const auto out = servo_velocity<Dim>(servo_, load.normal_force / a, a, load.kn_sum, ctx.dt, &state_[k]);
         // outward = -inward normal
         w.plane_of(id).velocity = -out.velocity * w.plane_of(id).normal;
         clamped = clamped || out.clamped;

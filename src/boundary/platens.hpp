@@ -45,6 +45,7 @@ class Platens final : public WallController<Dim> {
   const LateralBoundary<Dim>* lateral_;
   Mode mode_ = Mode::Hold;
   ServoSettings servo_;
+  ServoState state_[2];
   double speed_ = 0.0;
 };
 

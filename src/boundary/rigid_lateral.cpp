@@ -13,6 +13,7 @@ RigidLateral<Dim> RigidLateral<Dim>::build(Walls<Dim>& walls, double half_width,
   b.servo = servo;
   b.platens = platens;
   b.bins_ = bins;
+  b.state_.assign(Dim == 2 ? 2 : 1, ServoState{});
   if constexpr (Dim == 2) {
     for (int side : {-1, 1}) {
       Plane<2> pl;
@@ -76,7 +77,7 @@ void RigidLateral<Dim>::control(Walls<Dim>& w, const ParticleStore<Dim>&, const 
     for (std::size_t k = 0; k < ids_.size(); ++k) {
       const double a = h * this->servo.thickness;
       const auto& load = w.load(ids_[k]);
-      const auto out = servo_velocity<2>(this->servo, load.normal_force / a, a, load.kn_sum, ctx.dt);
+      const auto out = servo_velocity<2>(this->servo, load.normal_force / a, a, load.kn_sum, ctx.dt, &state_[k]);
       // outward is -normal
       w.plane_of(ids_[k]).velocity = -out.velocity * w.plane_of(ids_[k]).normal;
       clamped = clamped || out.clamped;
@@ -84,7 +85,7 @@ void RigidLateral<Dim>::control(Walls<Dim>& w, const ParticleStore<Dim>&, const 
   } else {
     const double a = area(w);
     const auto& load = w.load(ids_[0]);
-    const auto out = servo_velocity<3>(this->servo, load.normal_force / a, a, load.kn_sum, ctx.dt);
+    const auto out = servo_velocity<3>(this->servo, load.normal_force / a, a, load.kn_sum, ctx.dt, &state_[0]);
     w.cylinder_of(ids_[0]).radial_velocity = out.velocity;
     clamped = out.clamped;
   }

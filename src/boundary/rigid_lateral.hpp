@@ -37,6 +37,7 @@ class RigidLateral final : public LateralBoundary<Dim> {
  private:
   double height(const Walls<Dim>& w) const;
   std::vector<PieceId> ids_;
+  std::vector<ServoState> state_;
   int bins_ = 15;
   bool servo_on_ = true;
 };

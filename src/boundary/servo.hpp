@@ -20,6 +20,16 @@ struct ServoSettings {
   double kn_wall = 0.0;      // [N/m] particle-wall normal stiffness
   double thickness = 1.0;    // [m] 2D out-of-plane thickness
   bool clamp = true;
+  // Integral action (not in the paper, 0 = off): v = G (e + integral * sum of past e).
+  // A proportional servo lags a boundary that must keep moving (dilation during shear)
+  // by e = v / G; the sum removes that steady error. Frozen while clamped (anti-windup),
+  // reset while the piece has no contact.
+  double integral = 0.0;     // [-] per step
+};
+
+/// Per-piece memory of the integral action.
+struct ServoState {
+  double error_sum = 0.0;  // [Pa] sum over steps of sigma_cur - sigma_tar
 };
 
 struct ServoOutput {
@@ -29,19 +39,26 @@ struct ServoOutput {
 };
 
 template <int Dim>
-ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt) {
+ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt,
+                           ServoState* state = nullptr) {
   const double d = Dim == 2 ? s.d50 * s.thickness : s.d50 * s.d50;
   const double v0 = s.relaxation * d * s.target_pa / (s.kn_wall * dt);  // no-contact speed
   ServoOutput out;
   if (kn_sum <= 0.0) {
     out.velocity = -v0;
     out.virtual_stiffness = true;
+    if (state) state->error_sum = 0.0;
     return out;
   }
-  out.velocity = s.relaxation * area / (kn_sum * dt) * (sigma_cur_pa - s.target_pa);
+  const double error = sigma_cur_pa - s.target_pa;
+  const double gain = s.relaxation * area / (kn_sum * dt);
+  const bool integrate = state && s.integral > 0.0;
+  if (integrate) state->error_sum += error;
+  out.velocity = gain * (error + (integrate ? s.integral * state->error_sum : 0.0));
   if (s.clamp && std::abs(out.velocity) > v0) {
     out.velocity = std::copysign(v0, out.velocity);
     out.clamped = true;
+    if (integrate) state->error_sum -= error;  // anti-windup
   }
   return out;
 }

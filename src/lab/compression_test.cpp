@@ -138,7 +138,8 @@ class Runner {
 
   ServoSettings servo_settings() const {
     return ServoSettings{.target_pa = spec_.sigma3, .relaxation = spec_.relaxation, .d50 = d50_,
-                         .kn_wall = spec_.wall.kn, .thickness = 1.0, .clamp = spec_.clamp};
+                         .kn_wall = spec_.wall.kn, .thickness = 1.0, .clamp = spec_.clamp,
+                         .integral = spec_.integral};
   }
 
   void add_particles(const std::vector<Sphere<Dim>>& cloud) {

@@ -51,6 +51,7 @@ struct CompressionSpec {
   double sigma3 = 2e5;                 // [Pa]
   double relaxation = 0.5;             // alpha_r
   bool clamp = true;
+  double integral = 0.0;               // servo integral action per step (0: the paper's P servo)
   double tolerance = 0.005;            // |sigma - sigma3| / sigma3 on every wall
   double unbalanced_max = 5e-3;
   std::uint64_t max_consolidation_steps = 400000;

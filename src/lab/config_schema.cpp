@@ -58,6 +58,7 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   s.sigma3 = cfg.get_double("servo.sigma3", 2e5, Range::positive());
   s.relaxation = cfg.get_double("servo.relaxation", 0.5, Range{0.0, 1.0, true, true});
   s.clamp = cfg.get_bool("servo.clamp", true);
+  s.integral = cfg.get_double("servo.integral", 0.0, Range::closed(0.0, 0.1));
   s.tolerance = cfg.get_double("servo.tolerance", 0.005, Range{0.0, 1.0, true, false});
   s.unbalanced_max = cfg.get_double("servo.unbalanced_max", 5e-3, Range::positive());
   s.max_consolidation_steps =

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <map>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include "io/csv.hpp"
 #include "lab/config_schema.hpp"
@@ -29,7 +30,8 @@ LabRun run_preset(const std::string& preset, const std::string& name, const std:
   LabRun r;
   r.spec = read_compression_spec(cfg);
   cfg.check_unknown_keys();
-  r.dir = fs::temp_directory_path() / ("flexdem_test_" + name);
+  // one folder per process: ctest runs the tests of one fixture in parallel processes
+  r.dir = fs::temp_directory_path() / ("flexdem_test_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(r.dir);
   r.summary = run_compression_test(r.spec, r.dir, cfg.resolved_toml());
   return r;
