@@ -3,6 +3,7 @@
 // pass (servo walls, flexible boundaries, strain-controlled platens).
 #include "contact/walls.hpp"
 #include "core/types.hpp"
+#include "io/archive.hpp"
 #include "particles/particle_store.hpp"
 
 namespace flexdem {
@@ -15,6 +16,8 @@ class WallController {
   virtual void control(Walls<Dim>& walls, const ParticleStore<Dim>& particles, const StepContext& ctx) = 0;
   /// Called after the walls moved (e.g. the protruding-node check).
   virtual void after_move(Walls<Dim>& /*walls*/, const StepContext& /*ctx*/) {}
+  /// Checkpoints: the state that changes during a run (the structure is rebuilt).
+  virtual void archive(Archive& /*a*/) {}
 };
 
 }  // namespace flexdem

@@ -28,6 +28,10 @@ class FlexibleChain final : public LateralBoundary<2> {
   std::string_view kind() const override { return "flexible"; }
   void control(Walls<2>& walls, const ParticleStore<2>& particles, const StepContext& ctx) override;
   void after_move(Walls<2>& walls, const StepContext& ctx) override;
+  void archive(Archive& a) override {
+    for (Chain& c : chains_) a.pod(c.lo), a.pod(c.hi), a.vec(c.x_build), a.vec(c.seg_servo);
+    a.pod(eliminated_nodes), a.pod(inverted_pieces), a.pod(clamped_steps), a.vec(events);
+  }
   double pressure(const Walls<2>& w) const override;
   double area(const Walls<2>& w) const override;
   std::vector<PiecePressure> pieces(const Walls<2>& w, const ContactSystem<2>& c,

@@ -58,6 +58,9 @@ class FlexibleMesh final : public LateralBoundary<3> {
   // WallController
   void control(Walls<3>& walls, const ParticleStore<3>& particles, const StepContext& ctx) override;
   void after_move(Walls<3>& walls, const StepContext& ctx) override;
+  void archive(Archive& a) override {
+    a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.vec(events);
+  }
 
   // LateralBoundary
   std::string_view kind() const override { return spec_.servo == MeshServo::Ring ? "wra" : "wsa"; }

@@ -17,6 +17,7 @@ class RigidLateral final : public LateralBoundary<Dim> {
 
   std::string_view kind() const override { return "rigid"; }
   void control(Walls<Dim>& walls, const ParticleStore<Dim>& particles, const StepContext& ctx) override;
+  void archive(Archive& a) override { a.vec(state_), a.pod(servo_on_), a.pod(this->clamped_steps); }
   double pressure(const Walls<Dim>& w) const override;
   double area(const Walls<Dim>& w) const override;
   std::vector<PiecePressure> pieces(const Walls<Dim>& w, const ContactSystem<Dim>& c,

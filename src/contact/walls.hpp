@@ -111,6 +111,13 @@ class Walls {
   /// Velocity of the point `x` of piece p (interpolated from the nodes).
   V point_velocity(PieceId p, const V& x) const;
 
+  /// Checkpoints: the whole state, saved or loaded by one list (see io/archive.hpp).
+  template <class Archive>
+  void archive(Archive& a) {
+    a.vec(planes_), a.vec(cylinders_), a.vec(pieces_), a.vec(loads_), a.vec(node_pos_), a.vec(node_vel_);
+    a.pod(max_motion_), a.pod(version_);
+  }
+
  private:
   PieceId push_piece(PieceKind kind, std::uint32_t index, std::uint16_t group, std::uint16_t material);
 

@@ -13,6 +13,7 @@
 #include "boundary/rigid_lateral.hpp"
 #include "engine/simulation.hpp"
 #include "io/atomic_file.hpp"
+#include "io/archive.hpp"
 #include "io/csv.hpp"
 #include "io/json.hpp"
 #include "io/packing.hpp"
@@ -63,14 +64,21 @@ class Runner {
  public:
   using V = Vec<Dim>;
 
-  Runner(const CompressionSpec& spec, fs::path dir, ProgressFn progress)
-      : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)) {}
+  Runner(const CompressionSpec& spec, fs::path dir, ProgressFn progress, bool resume = false)
+      : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)), resume_(resume) {}
 
   CompressionSummary run(const std::string& resolved_config) {
     check_user_dt();  // bad input fails before anything is written
+    t_start_ = Clock::now();
+    if (resume_) {
+      if (!fs::exists(dir_ / "checkpoint.bin"))
+        throw InputError(fmt::format("--resume: no checkpoint in '{}' (finished runs delete theirs)", dir_.string()));
+      resume();
+      if (shear()) finish();
+      return summary_;
+    }
     fs::create_directories(dir_);
     write_file_atomic(dir_ / "config.toml", resolved_config);
-    t_start_ = Clock::now();
     if (spec_.specimen_in.empty()) {
       prepare();
       consolidate();
@@ -82,8 +90,8 @@ class Runner {
     summary_.porosity_after_consolidation = porosity();
     summary_.consolidated = consolidated_;
     replace_boundary();
-    shear();
-    finish();
+    begin_shear();
+    if (shear()) finish();
     return summary_;
   }
 
@@ -270,7 +278,9 @@ class Runner {
     consolidated_ = equilibrate(spec_.max_consolidation_steps, true);
   }
 
-  void replace_boundary() {
+  /// Replaces the rigid lateral walls by the flexible boundary at replace_position_
+  /// (the rigid walls' position at the end of consolidation).
+  void install_flexible(bool announce) {
     if (spec_.boundary == BoundaryKind::Rigid) return;
     auto& W = sim_.walls();
     std::unique_ptr<LateralBoundary<Dim>> flex;
@@ -278,8 +288,8 @@ class Runner {
       if (spec_.boundary != BoundaryKind::Flexible)
         throw InputError("test.boundary = \"wra\"/\"wsa\" needs run.dimension = 3: in 2D choose rigid or flexible");
       flex = std::make_unique<FlexibleChain>(FlexibleChain::build(
-          W, FlexibleChainSpec{.segments = spec_.layers, .x_left = rigid_->position(W, -1),
-                               .x_right = rigid_->position(W, 1), .weights = spec_.weights},
+          W, FlexibleChainSpec{.segments = spec_.layers, .x_left = replace_left_, .x_right = replace_position_,
+                               .weights = spec_.weights},
           platen_ids_, servo_settings()));
     } else {
       if (spec_.boundary == BoundaryKind::Flexible)
@@ -287,12 +297,13 @@ class Runner {
       flex = std::make_unique<FlexibleMesh>(FlexibleMesh::build(
           W,
           FlexibleMeshSpec{.layers = spec_.layers, .nodes_per_ring = spec_.nodes_per_ring,
-                           .radius_m = rigid_->position(W, 1),
+                           .radius_m = replace_position_,
                            .servo = spec_.boundary == BoundaryKind::Wra ? MeshServo::Ring : MeshServo::Triangle,
                            .weights = spec_.weights},
           platen_ids_, servo_settings()));
-      log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
-                      rigid_->position(W, 1), 100.0 * FlexibleMesh::area_loss(spec_.nodes_per_ring)));
+      if (announce)
+        log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
+                        replace_position_, 100.0 * FlexibleMesh::area_loss(spec_.nodes_per_ring)));
     }
     for (PieceId id : rigid_->walls_ids()) W.retire(id);
     sim_.remove_controller(rigid_);
@@ -300,11 +311,18 @@ class Runner {
     lateral_ = flex.get();
     platens_->set_lateral(lateral_);
     sim_.add_controller(std::move(flex));
+  }
+
+  void replace_boundary() {
+    if (spec_.boundary == BoundaryKind::Rigid) return;
+    replace_position_ = rigid_->position(sim_.walls(), 1);
+    replace_left_ = rigid_->position(sim_.walls(), -1);
+    install_flexible(true);
     stage_ = "consolidate";
     equilibrate(spec_.reequilibrate_steps, false);
   }
 
-  void shear() {
+  void begin_shear() {
     stage_ = "shear";
     const auto& W = sim_.walls();
     h0_ = platen_gap(W, platen_ids_);
@@ -315,37 +333,137 @@ class Runner {
     log(fmt::format("shear: strain rate {:.4g} /s (inertial number {:.3g} at p = sigma3), H0 = {:.6g} m",
                     strain_rate_, strain_rate_ * d50_ * std::sqrt(density() / spec_.sigma3), h0_));
     platens_->strain(0.5 * strain_rate_ * h0_);
-    const auto start = Clock::now();
-    const std::uint64_t first = sim_.step_index();
+    shear_first_step_ = sim_.step_index();
     table2_start_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
     record(true);
     snapshot();
-    double next_snapshot = spec_.snapshot_every;
-    double sigma3_sum = 0.0;
-    std::size_t sigma3_rows = 0;
+    next_snapshot_ = spec_.snapshot_every;
+  }
+
+  /// Returns false when the run stopped early (run.stop_after_steps) after a checkpoint.
+  bool shear() {
+    const auto start = Clock::now();
+    const std::uint64_t first = sim_.step_index();
+    auto last_checkpoint = Clock::now();
     while (axial_strain() < spec_.target_strain) {
       step();
-      if (sim_.step_index() % spec_.output_every == 0) {
+      const std::uint64_t k = sim_.step_index();
+      if (k % spec_.output_every == 0) {
         const Row r = record(true);
-        sigma3_sum += r.sigma3;
-        ++sigma3_rows;
+        sigma3_sum_ += r.sigma3;
+        ++sigma3_rows_;
         report(axial_strain() / spec_.target_strain);
       }
-      if (spec_.snapshot_every > 0.0 && axial_strain() >= next_snapshot) {
+      if (spec_.snapshot_every > 0.0 && axial_strain() >= next_snapshot_) {
         snapshot();
-        next_snapshot += spec_.snapshot_every;
+        next_snapshot_ += spec_.snapshot_every;
+      }
+      const bool by_steps = spec_.checkpoint_steps > 0 && k % spec_.checkpoint_steps == 0;
+      const bool by_time = spec_.checkpoint_seconds > 0.0 &&
+                           Clock::now() - last_checkpoint > std::chrono::duration<double>(spec_.checkpoint_seconds);
+      if (by_steps || by_time) {
+        checkpoint();
+        last_checkpoint = Clock::now();
+      }
+      if (spec_.stop_after_steps > 0 && k >= spec_.stop_after_steps) {
+        if (!by_steps && !by_time) checkpoint();
+        log(fmt::format("stopped after step {} (run.stop_after_steps): resume with --resume", k));
+        flush();
+        return false;
       }
     }
     const Row last = record(true);
-    sigma3_sum += last.sigma3;
-    ++sigma3_rows;
+    sigma3_sum_ += last.sigma3;
+    ++sigma3_rows_;
     snapshot();
+    const auto& W = sim_.walls();
     table2_end_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
-    summary_.shear_steps = sim_.step_index() - first;
-    const double secs = std::chrono::duration<double>(Clock::now() - start).count();
-    summary_.seconds_per_10k_steps = summary_.shear_steps ? secs / summary_.shear_steps * 1e4 : 0.0;
-    summary_.sigma3_mean_shear = sigma3_rows ? sigma3_sum / sigma3_rows : 0.0;
+    summary_.shear_steps = sim_.step_index() - shear_first_step_;
+    shear_seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
+    const std::uint64_t timed = sim_.step_index() - first;
+    summary_.seconds_per_10k_steps = timed ? shear_seconds_ / static_cast<double>(summary_.shear_steps) * 1e4 : 0.0;
+    summary_.sigma3_mean_shear = sigma3_rows_ ? sigma3_sum_ / static_cast<double>(sigma3_rows_) : 0.0;
     summary_.final_volumetric_strain = last.volumetric_strain;
+    std::error_code ec;
+    fs::remove(dir_ / "checkpoint.bin", ec);  // finished: nothing to resume
+    return true;
+  }
+
+  // ---- checkpoints --------------------------------------------------------
+
+  /// Everything that changes during shearing, listed once for saving and loading.
+  /// What shapes the structure (read first on resume: the flexible boundary is rebuilt from it).
+  void archive_header(Archive& a) {
+    a.tag("flexdem-checkpoint-1");
+    int dim = Dim;
+    a.pod(dim);
+    if (dim != Dim) throw InputError("checkpoint is of another dimension");
+    a.pod(replace_position_), a.pod(replace_left_), a.pod(rmin_), a.pod(d50_);  // d50 sets the servo
+  }
+
+  void archive_state(Archive& a) {
+    auto& p = sim_.particles();
+    p.for_each_array([&](auto& v) { a.vec(v); });
+    a.pod(p.n_local);
+    a.tag("walls");
+    sim_.walls().archive(a);
+    a.tag("contacts");
+    auto& cs = sim_.contacts().settings();
+    a.pod(cs.particle), a.vec(cs.wall), a.pod(cs.skin);
+    using Saved = typename ContactSystem<Dim>::Saved;
+    Saved h = a.loading() ? Saved{} : sim_.contacts().save(p);
+    a.vec(h.pair_a), a.vec(h.pair_b), a.vec(h.pair_hist), a.vec(h.wall_particle), a.vec(h.wall_piece),
+        a.vec(h.wall_hist);
+    if (a.loading()) sim_.contacts().restore(std::move(h));
+    a.tag("controllers");
+    platens_->archive(a);
+    lateral_->archive(a);
+    a.tag("runner");
+    std::uint64_t step = sim_.step_index();
+    double time = sim_.time(), dt = sim_.dt();
+    a.pod(step), a.pod(time), a.pod(dt);
+    if (a.loading()) {
+      sim_.set_clock(step, time);
+      sim_.set_requested_dt(dt);
+    }
+    a.pod(h0_), a.pod(v0_), a.pod(strain_rate_);
+    a.pod(consolidated_), a.pod(escape_logged_), a.pod(summary_), a.pod(table2_start_);
+    a.pod(sigma3_sum_), a.pod(sigma3_rows_), a.pod(next_snapshot_), a.pod(snapshots_), a.pod(shear_first_step_);
+    a.pod(shear_seconds_);
+    a.str(log_);
+    a.vec(snapshot_times_), a.vec(snapshot_files_);
+  }
+
+  void checkpoint() {
+    flush();  // the CSV files on disk match the checkpoint
+    Archive a = Archive::saver();
+    archive_header(a);
+    archive_state(a);
+    write_file_atomic(dir_ / "checkpoint.bin", a.bytes());
+    // Rebuild the lists now, as a resumed run will: the two continue bit for bit.
+    sim_.contacts().request_rebuild();
+  }
+
+  void resume() {
+    Archive a = Archive::loader(read_file(dir_ / "checkpoint.bin"));
+    archive_header(a);
+    // the structure of the interrupted run: the same walls, controllers and piece ids
+    build_walls(spec_.height, 0.5 * spec_.width);
+    install_flexible(false);
+    archive_state(a);  // then its state
+    sim_.initialize();
+    stage_ = "shear";
+    // rows written before the checkpoint
+    const CsvData s = read_csv(dir_ / "series.csv");
+    for (const auto& row : s.rows) series_.add_row(row);
+    const CsvData pc = read_csv(dir_ / "pieces.csv");
+    for (const auto& row : pc.rows) pieces_.add_row(row);
+    for (std::size_t k = 0; k < snapshot_times_.size(); ++k) {
+      pvd_particles_.add(snapshot_times_[k], "particles_" + snapshot_files_[k] + ".vtp");
+      pvd_walls_.add(snapshot_times_[k], "walls_" + snapshot_files_[k] + ".vtp");
+    }
+    log(fmt::format("resumed at step {} (axial strain {:.5f}) from {}", sim_.step_index(), axial_strain(),
+                    (dir_ / "checkpoint.bin").string()));
   }
 
   // ---- measurements -------------------------------------------------------
@@ -452,6 +570,8 @@ class Runner {
     fs::create_directories(dir_ / "vtk");
     write_particles_vtp(dir_ / "vtk" / ("particles_" + name + ".vtp"), p, extra);
     write_walls_vtp(dir_ / "vtk" / ("walls_" + name + ".vtp"), sim_.walls(), spec_.width);
+    snapshot_times_.push_back(sim_.time());
+    snapshot_files_.push_back(name);
     pvd_particles_.add(sim_.time(), "particles_" + name + ".vtp");
     pvd_walls_.add(sim_.time(), "walls_" + name + ".vtp");
     pvd_particles_.write(dir_ / "vtk" / "particles.pvd");
@@ -573,6 +693,13 @@ class Runner {
   double rmin_ = 0.0, d50_ = 0.0, h0_ = 0.0, v0_ = 0.0, last_worst_ = 0.0;
   bool consolidated_ = false;
   bool escape_logged_ = false;
+  bool resume_ = false;
+  double replace_position_ = 0.0, replace_left_ = 0.0;  // lateral walls at replacement [m]
+  double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0;
+  std::size_t sigma3_rows_ = 0;
+  std::uint64_t shear_first_step_ = 0;
+  std::vector<double> snapshot_times_;
+  std::vector<std::string> snapshot_files_;
   std::size_t beyond_wall_ = 0;
   std::string stage_ = "prepare";
   std::string log_;
@@ -591,9 +718,10 @@ class Runner {
 }  // namespace
 
 CompressionSummary run_compression_test(const CompressionSpec& spec, const fs::path& run_dir,
-                                        const std::string& resolved_config, const ProgressFn& progress) {
-  if (spec.dimension == 2) return Runner<2>(spec, run_dir, progress).run(resolved_config);
-  if (spec.dimension == 3) return Runner<3>(spec, run_dir, progress).run(resolved_config);
+                                        const std::string& resolved_config, const ProgressFn& progress,
+                                        bool resume) {
+  if (spec.dimension == 2) return Runner<2>(spec, run_dir, progress, resume).run(resolved_config);
+  if (spec.dimension == 3) return Runner<3>(spec, run_dir, progress, resume).run(resolved_config);
   throw InputError(fmt::format("run.dimension = {} is not allowed: choose 2 or 3", spec.dimension));
 }
 

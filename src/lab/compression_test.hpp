@@ -70,6 +70,9 @@ struct CompressionSpec {
   std::uint64_t output_every = 500;    // steps between series rows
   double snapshot_every = 0.01;        // axial strain between VTK snapshots (0: start and end)
   bool vtk = true;
+  double checkpoint_seconds = 120.0;   // wall-clock seconds between checkpoints in shear (0: never)
+  std::uint64_t checkpoint_steps = 0;  // or every this many steps (0: by time only)
+  std::uint64_t stop_after_steps = 0;  // stop (with a checkpoint) after this step (0: run to the end)
 };
 
 struct CompressionSummary {
@@ -93,8 +96,10 @@ struct CompressionSummary {
 using ProgressFn = std::function<void(std::string_view stage, double axial_strain, std::uint64_t step, double fraction)>;
 
 /// Runs the whole test and writes the run folder (SPEC section 7).
-/// `resolved_config` is written as config.toml.
+/// `resolved_config` is written as config.toml. With `resume`, continues from
+/// run_dir/checkpoint.bin (written every checkpoint_seconds during shearing).
 CompressionSummary run_compression_test(const CompressionSpec& spec, const std::filesystem::path& run_dir,
-                                        const std::string& resolved_config, const ProgressFn& progress = {});
+                                        const std::string& resolved_config, const ProgressFn& progress = {},
+                                        bool resume = false);
 
 }  // namespace flexdem

@@ -33,6 +33,9 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   s.output_every = static_cast<std::uint64_t>(cfg.get_int("run.output_every", 500, Range::at_least(1)));
   s.snapshot_every = cfg.get_double("run.snapshot_every", 0.01, Range::non_negative());
   s.vtk = cfg.get_bool("run.vtk", true);
+  s.checkpoint_seconds = cfg.get_double("run.checkpoint_seconds", 120.0, Range::non_negative());
+  s.checkpoint_steps = static_cast<std::uint64_t>(cfg.get_int("run.checkpoint_steps", 0, Range::non_negative()));
+  s.stop_after_steps = static_cast<std::uint64_t>(cfg.get_int("run.stop_after_steps", 0, Range::non_negative()));
   s.skin_fraction = cfg.get_double("run.skin_fraction", s.skin_fraction, Range{0.0, 2.0, true, false});
 
   s.count = static_cast<std::size_t>(cfg.get_int("specimen.count", two ? 1000 : 3000, Range::at_least(2)));

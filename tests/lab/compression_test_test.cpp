@@ -177,3 +177,62 @@ TEST(BadInput, TheCommandLineExitsWithCodeTwoAndNamesTheUnknownKey) {
 
 }  // namespace
 }  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+/// The series without the wall-clock column.
+std::vector<std::string> series_without_clock(const std::filesystem::path& dir) {
+  const CsvData s = read_csv(dir / "series.csv");
+  const std::size_t clock = s.column("wall_seconds");
+  std::vector<std::string> out;
+  for (const auto& row : s.rows) {
+    std::string line;
+    for (std::size_t c = 0; c < row.size(); ++c)
+      if (c != clock) line += row[c] + ",";
+    out.push_back(line);
+  }
+  return out;
+}
+
+TEST(Checkpoint, AnInterruptedRunResumesAndEndsBitForBitLikeAnUninterruptedOne) {
+  const std::vector<std::string> base{"specimen.count=300", "test.target_strain=0.01", "run.checkpoint_steps=1000",
+                                      "run.checkpoint_seconds=0", "run.output_every=250"};
+  const LabRun whole = run_preset("biaxial-small.toml", "ckpt_whole", base);
+  ASSERT_EQ(whole.summary.escaped_particles, 0u);
+  const CsvData s = read_csv(whole.dir / "series.csv");
+  std::uint64_t first_shear = 0;
+  for (std::size_t k = 0; k < s.rows.size() && first_shear == 0; ++k)
+    if (s.rows[k][s.column("stage")] == "shear") first_shear = static_cast<std::uint64_t>(s.number(k, 0));
+  const std::uint64_t stop = (first_shear / 1000 + 3) * 1000;
+  ASSERT_LT(stop, whole.summary.steps);
+
+  std::vector<std::string> interrupted = base;
+  interrupted.push_back("run.stop_after_steps=" + std::to_string(stop));
+  const LabRun part = run_preset("biaxial-small.toml", "ckpt_part", interrupted);
+  ASSERT_TRUE(std::filesystem::exists(part.dir / "checkpoint.bin"));
+  EXPECT_FALSE(std::filesystem::exists(part.dir / "summary.json"));
+
+  // resume in the same folder, without the stop
+  auto cfg = ConfigReader::from_file(std::filesystem::path(FLEXDEM_SOURCE_DIR) / "configs" / "biaxial-small.toml");
+  for (const auto& o : base) cfg.apply_override(o);
+  cfg.apply_override("run.vtk=false");
+  const CompressionSpec spec = read_compression_spec(cfg);
+  const CompressionSummary resumed = run_compression_test(spec, part.dir, cfg.resolved_toml(), {}, true);
+  EXPECT_EQ(resumed.steps, whole.summary.steps);
+  EXPECT_DOUBLE_EQ(resumed.peak_q, whole.summary.peak_q);
+  EXPECT_DOUBLE_EQ(resumed.final_volumetric_strain, whole.summary.final_volumetric_strain);
+  EXPECT_EQ(series_without_clock(part.dir), series_without_clock(whole.dir));
+  EXPECT_FALSE(std::filesystem::exists(part.dir / "checkpoint.bin"));  // finished: nothing to resume
+}
+
+TEST(Checkpoint, ResumingWithoutACheckpointIsAClearError) {
+  auto cfg = ConfigReader::from_file(std::filesystem::path(FLEXDEM_SOURCE_DIR) / "configs" / "biaxial-small.toml");
+  const CompressionSpec spec = read_compression_spec(cfg);
+  const auto dir = std::filesystem::temp_directory_path() / "flexdem_test_no_checkpoint";
+  std::filesystem::remove_all(dir);
+  EXPECT_THROW(run_compression_test(spec, dir, cfg.resolved_toml(), {}, true), InputError);
+}
+
+}  // namespace
+}  // namespace flexdem
