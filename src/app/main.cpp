@@ -13,36 +13,45 @@
 #include "core/types.hpp"
 #include "io/config_reader.hpp"
 #include "lab/config_schema.hpp"
+#include "lab/study.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-/// One status line: refreshed in place on a terminal, periodic plain lines otherwise.
+/// One status line: refreshed in place on a terminal (5 per second at most), a plain line every
+/// 5 s otherwise (a log file, a study's console.txt).
 class Progress {
  public:
-  explicit Progress(bool quiet) : quiet_(quiet), tty_(isatty(fileno(stderr)) != 0), t0_(Clock::now()) {}
+  explicit Progress(bool quiet)
+      : quiet_(quiet), tty_(isatty(fileno(stderr)) != 0), t0_(Clock::now()), last_(t0_), stage_start_(t0_) {}
 
   void operator()(std::string_view stage, double strain, std::uint64_t step, double fraction) {
     if (quiet_) return;
     if (stage.starts_with("log:")) {
       clear();
       fmt::print(stderr, "{}\n", stage.substr(4));
+      std::fflush(stderr);
       return;
     }
     const auto now = Clock::now();
-    const double since = std::chrono::duration<double>(now - last_).count();
+    if (stage != stage_) {  // the ETA counts from the start of the stage
+      stage_ = std::string(stage);
+      stage_start_ = now;
+      stage_fraction0_ = fraction;
+    }
+    const double since = seconds(last_, now);
     if (since < (tty_ ? 0.2 : 5.0)) return;
-    const double elapsed = std::chrono::duration<double>(now - t0_).count();
     const double rate = since > 0 ? static_cast<double>(step - last_step_) / since : 0.0;
-    std::string eta = "";
-    if (fraction > 0.02 && stage == "shear") {
-      const double left = (now - stage_t0(stage)).count() * 1e-9 * (1.0 - fraction) / fraction;
+    std::string eta;
+    if (stage == "shear" && fraction > stage_fraction0_ + 0.02 && fraction < 1.0) {
+      const double left = seconds(stage_start_, now) * (1.0 - fraction) / (fraction - stage_fraction0_);
       eta = fmt::format("  ~{:.0f} s left", left);
     }
-    const std::string line = fmt::format("[{:>11}] step {:>9}  axial strain {:7.4f}  {:8.0f} steps/s  {:6.1f} s{}",
-                                         stage, step, strain, rate, elapsed, eta);
+    const std::string line =
+        fmt::format("[{:>11}] step {:>9}  axial strain {:7.4f}  {:8.0f} steps/s  {:6.1f} s{}", stage, step, strain,
+                    rate, seconds(t0_, now), eta);
     if (tty_) fmt::print(stderr, "\r{:<100}", line);
     else fmt::print(stderr, "{}\n", line);
     std::fflush(stderr);
@@ -56,22 +65,33 @@ class Progress {
   }
 
  private:
-  Clock::time_point stage_t0(std::string_view stage) {
-    if (stage != stage_) {
-      stage_ = std::string(stage);
-      stage_start_ = Clock::now();
-    }
-    return stage_start_;
-  }
+  static double seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
   bool quiet_, tty_;
   bool shown_ = false;
-  Clock::time_point t0_, last_{}, stage_start_{};
+  Clock::time_point t0_, last_, stage_start_;
+  double stage_fraction0_ = 0.0;
   std::uint64_t last_step_ = 0;
   std::string stage_;
 };
 
-int run(const std::string& config, std::string out_dir, const std::vector<std::string>& sets, bool quiet,
-        bool plot) {
+/// scripts/plot_run.py beside the executable, else in the source tree it was built from.
+std::optional<fs::path> plot_script(const fs::path& exe) { return flexdem::find_plot_script(exe, FLEXDEM_SOURCE_DIR); }
+
+int plot(const fs::path& exe, const std::vector<std::string>& dirs, const std::string& out,
+         const std::vector<double>& strains, bool quiet) {
+  const auto script = plot_script(exe);
+  if (!script) {
+    if (!quiet)
+      fmt::print(stderr, "flexdem: plot_run.py not found (beside {} or in {}/scripts; set FLEXDEM_PLOT_SCRIPT)\n",
+                 exe.string(), FLEXDEM_SOURCE_DIR);
+    return 1;
+  }
+  std::vector<fs::path> runs(dirs.begin(), dirs.end());
+  return flexdem::run_plots(*script, runs, out, strains, quiet ? fs::path("/dev/null") : fs::path{});
+}
+
+int run(const fs::path& exe, const std::string& config, std::string out_dir, const std::vector<std::string>& sets,
+        bool quiet, bool make_plots) {
   auto cfg = flexdem::ConfigReader::from_file(config);
   for (const auto& s : sets) cfg.apply_override(s);
   const flexdem::CompressionSpec spec = flexdem::read_compression_spec(cfg);
@@ -85,12 +105,31 @@ int run(const std::string& config, std::string out_dir, const std::vector<std::s
   if (!quiet)
     fmt::print(stderr, "done: {} (peak q {:.2f} kPa, sigma3 {:.3f} kPa, {} escaped)\n", out_dir,
                summary.peak_q / 1e3, summary.sigma3_mean_shear / 1e3, summary.escaped_particles);
-  if (plot) {
-    const std::string cmd = fmt::format("/usr/bin/python3 '{}/scripts/plot_run.py' '{}' {}", FLEXDEM_SOURCE_DIR,
-                                        out_dir, quiet ? "> /dev/null 2>&1" : "");
-    if (std::system(cmd.c_str()) != 0 && !quiet) fmt::print(stderr, "plots skipped (matplotlib not available)\n");
-  }
+  if (make_plots && plot(exe, {out_dir}, "", {}, quiet) != 0 && !quiet)
+    fmt::print(stderr, "plots incomplete (matplotlib missing? try: flexdem plot {})\n", out_dir);
   return 0;
+}
+
+int study(const fs::path& exe, const std::string& config, const std::string& out_dir, int jobs, bool quiet,
+          bool make_plots, bool dry_run) {
+  const flexdem::StudyPlan plan = flexdem::read_study(config, out_dir);
+  if (dry_run) {  // the plan only: every case checked, nothing written
+    fmt::print("study {} in {}: {} cases\n", plan.name, plan.dir.string(), plan.cases.size());
+    for (const auto& c : plan.cases) {
+      std::string ov;
+      for (const auto& o : c.overrides) ov += " --set " + o;
+      fmt::print("  {:<32}{}\n", c.name, ov.empty() ? " (the base config)" : ov);
+    }
+    return 0;
+  }
+  flexdem::StudyOptions opt;
+  opt.jobs = jobs;
+  opt.quiet = quiet;
+  opt.plots = make_plots;
+  opt.executable = exe;
+  opt.plot_script = plot_script(exe);
+  const auto res = flexdem::run_study(plan, opt);
+  return res.failed == 0 ? 0 : 1;
 }
 
 }  // namespace
@@ -99,6 +138,7 @@ int main(int argc, char** argv) {
   CLI::App app{"flexdem: biaxial and triaxial DEM tests with rigid or flexible boundaries"};
   app.set_version_flag("--version", std::string("flexdem ") + FLEXDEM_VERSION);
   app.require_subcommand(1);
+  const fs::path exe = flexdem::self_executable(argc > 0 ? argv[0] : nullptr);
 
   std::string config, out_dir;
   std::vector<std::string> sets;
@@ -111,17 +151,30 @@ int main(int argc, char** argv) {
   run_cmd->add_flag("--no-plot", no_plot, "do not make the plots at the end");
 
   std::vector<std::string> plot_dirs;
+  std::string plot_out;
+  std::vector<double> strains;
   auto* plot_cmd = app.add_subcommand("plot", "make the PNG plots of one or more run folders");
   plot_cmd->add_option("runs", plot_dirs, "run folders (several: overlaid)")->required();
+  plot_cmd->add_option("-o,--output", plot_out, "folder for the PNGs (default: the first run's plots/)");
+  plot_cmd->add_option("--strains", strains, "axial strains [%] of the boundary shapes, e.g. --strains 0 5 10");
+  plot_cmd->add_flag("-q,--quiet", quiet, "no output");
+
+  std::string study_config, study_out;
+  int jobs = 2;
+  auto* study_cmd = app.add_subcommand("study", "run the sweep a config's [study] table declares (see README)");
+  study_cmd->add_option("config", study_config, "config file with a [study] table")->required();
+  study_cmd->add_option("-o,--output", study_out, "study folder (default runs/<study name>)");
+  study_cmd->add_option("-j,--jobs", jobs, "cases run at the same time")->check(CLI::Range(1, 1024));
+  study_cmd->add_flag("-q,--quiet", quiet, "no per-case lines");
+  study_cmd->add_flag("--no-plot", no_plot, "no plots (report tables only)");
+  bool dry_run = false;
+  study_cmd->add_flag("-n,--dry-run", dry_run, "list the cases (checked) and run nothing");
 
   CLI11_PARSE(app, argc, argv);
   try {
-    if (*run_cmd) return run(config, out_dir, sets, quiet, !no_plot);
-    if (*plot_cmd) {
-      std::string cmd = fmt::format("/usr/bin/python3 '{}/scripts/plot_run.py'", FLEXDEM_SOURCE_DIR);
-      for (const auto& d : plot_dirs) cmd += " '" + d + "'";
-      return std::system(cmd.c_str()) == 0 ? 0 : 1;
-    }
+    if (*run_cmd) return run(exe, config, out_dir, sets, quiet, !no_plot);
+    if (*plot_cmd) return plot(exe, plot_dirs, plot_out, strains, quiet) == 0 ? 0 : 1;
+    if (*study_cmd) return study(exe, study_config, study_out, jobs, quiet, !no_plot, dry_run);
   } catch (const flexdem::InputError& e) {
     fmt::print(stderr, "flexdem: error: {}\n", e.what());
     return 2;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "core/vec.hpp"
@@ -100,6 +101,16 @@ class CellGrid {
       }
       if (d == Dim) break;
     }
+  }
+
+  /// Slots in cell order (within a cell, by slot): the order of the last build.
+  std::span<const std::uint32_t> cell_order() const { return sorted_; }
+  /// The slots were renumbered (slot s is now new_of_old[s]) without moving: the grid stays valid.
+  void renumber(std::span<const std::uint32_t> new_of_old) {
+    std::vector<std::uint32_t> cell_of(cell_of_.size());
+    for (std::size_t s = 0; s < cell_of_.size(); ++s) cell_of[new_of_old[s]] = cell_of_[s];
+    cell_of_ = std::move(cell_of);
+    for (auto& k : sorted_) k = new_of_old[k];
   }
 
   double cell_size() const { return cell_; }

@@ -3,6 +3,7 @@
 //
 // The law is chosen at run time, per material pair, from one registry table
 // (LAMMPS granular style); it is never a template parameter of the engine.
+#include <cmath>
 #include <span>
 #include <string_view>
 
@@ -62,14 +63,87 @@ std::span<const LawInfo> law_registry();
 const LawInfo* find_law(std::string_view name);
 std::string_view law_name(LawKind kind);
 
+namespace law_detail {
+
+/// Rotates a stored tangential vector into the current contact plane, keeping its magnitude
+/// (the contact plane turns with the bodies; the spring does not stretch by it).
+template <int D>
+[[gnu::always_inline]] inline Vec<D> rotate_into_plane(const Vec<D>& stored, const Vec<D>& n) {
+  const double before = norm2(stored);
+  if (before == 0.0) return stored;
+  Vec<D> t = tangential(stored, n);
+  const double after = norm2(t);
+  return after > 0.0 ? t * std::sqrt(before / after) : Vec<D>{};
+}
+
+template <int D>
+[[gnu::always_inline]] inline Vec<D> clamp_magnitude(const Vec<D>& v, double limit, bool& clamped) {
+  const double m2 = norm2(v);
+  if (m2 > limit * limit) {
+    clamped = true;
+    return m2 > 0.0 ? v * (limit / std::sqrt(m2)) : v;
+  }
+  return v;
+}
+
+}  // namespace law_detail
+
+/// The law with its options fixed at compile time, so that the force passes can hoist them
+/// out of their loops: Rolling = rrlinear with mu_r > 0, Damping = normal_damping > 0.
+/// Inline: the passes call it per contact. k.rbar is read only when Rolling, k.mass_eff only
+/// when Damping.
+template <int Dim, bool Rolling, bool Damping>
+[[gnu::always_inline]] inline ContactForce<Dim> evaluate_contact_as(const ContactParams& p,
+                                                                    const ContactKinematics<Dim>& k,
+                                                                    ContactHistory<Dim>& h, double dt) {
+  ContactForce<Dim> out;
+  const Vec<Dim>& n = k.normal;
+
+  // Normal: linear spring, optional dashpot, no tension.
+  const double fn_spring = p.kn * k.overlap;
+  double fn = fn_spring;
+  if constexpr (Damping) {
+    const double vn = dot(k.rel_velocity, n);  // < 0 while approaching
+    fn -= 2.0 * p.normal_damping * std::sqrt(p.kn * k.mass_eff) * vn;
+  }
+  fn = fn > 0.0 ? fn : 0.0;
+  out.normal_force = fn;
+
+  // Shear: incremental spring in the current contact plane, Coulomb limit mu * Fn.
+  const Vec<Dim> vt = tangential(k.rel_velocity, n);
+  Vec<Dim> fs = law_detail::rotate_into_plane(h.shear_force, n) + (p.ks * dt) * vt;
+  fs = law_detail::clamp_magnitude(fs, p.friction * fn_spring, out.sliding);
+  h.shear_force = fs;
+  out.force = fs - fn * n;
+
+  // Rolling: kr = ks Rbar^2 on the relative bending rotation, limit mu_r Rbar Fn.
+  if constexpr (Rolling) {
+    const double kr = p.ks * k.rbar * k.rbar;
+    Rot<Dim> mr = h.rolling_moment;
+    if constexpr (Dim == 3) mr = law_detail::rotate_into_plane(mr, n);
+    mr += (kr * dt) * bending(k.rel_omega, n);
+    bool rolling_slip = false;
+    mr = law_detail::clamp_magnitude(mr, p.rolling_friction * k.rbar * fn_spring, rolling_slip);
+    h.rolling_moment = mr;
+    out.rolling_moment = mr;
+  }
+  return out;
+}
+
+/// Whether the rolling part of the law is active for these parameters.
+inline bool has_rolling(const ContactParams& p) {
+  return p.law == LawKind::RollingResistanceLinear && p.rolling_friction > 0.0;
+}
+
 /// Evaluates the law for one touching contact and updates its history.
 template <int Dim>
-ContactForce<Dim> evaluate_contact(const ContactParams& p, const ContactKinematics<Dim>& k,
-                                   ContactHistory<Dim>& h, double dt);
-
-extern template ContactForce<2> evaluate_contact<2>(const ContactParams&, const ContactKinematics<2>&,
-                                                    ContactHistory<2>&, double);
-extern template ContactForce<3> evaluate_contact<3>(const ContactParams&, const ContactKinematics<3>&,
-                                                    ContactHistory<3>&, double);
+inline ContactForce<Dim> evaluate_contact(const ContactParams& p, const ContactKinematics<Dim>& k,
+                                          ContactHistory<Dim>& h, double dt) {
+  const bool rolling = has_rolling(p), damping = p.normal_damping > 0.0;
+  if (rolling) {
+    return damping ? evaluate_contact_as<Dim, true, true>(p, k, h, dt) : evaluate_contact_as<Dim, true, false>(p, k, h, dt);
+  }
+  return damping ? evaluate_contact_as<Dim, false, true>(p, k, h, dt) : evaluate_contact_as<Dim, false, false>(p, k, h, dt);
+}
 
 }  // namespace flexdem

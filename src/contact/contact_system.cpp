@@ -1,6 +1,7 @@
 #include "contact/contact_system.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <utility>
 
@@ -26,20 +27,6 @@ struct HistoryIndex {
 template <int Dim>
 bool is_zero(const ContactHistory<Dim>& h) {
   return norm2(h.shear_force) == 0.0 && norm2(h.rolling_moment) == 0.0;
-}
-
-/// Builds CSR rows from (row, value) pairs, rows sorted by `less` on the values.
-template <class T, class Less>
-void to_csr(std::size_t rows, std::vector<std::pair<std::uint32_t, T>>& items, std::vector<std::uint32_t>& start,
-            std::vector<T>& values, Less less) {
-  std::sort(items.begin(), items.end(), [&](const auto& a, const auto& b) {
-    return a.first != b.first ? a.first < b.first : less(a.second, b.second);
-  });
-  start.assign(rows + 1, 0);
-  for (const auto& it : items) ++start[it.first + 1];
-  for (std::size_t r = 0; r < rows; ++r) start[r + 1] += start[r];
-  values.resize(items.size());
-  for (std::size_t k = 0; k < items.size(); ++k) values[k] = items[k].second;
 }
 
 bool piece_has_feature(const std::array<NodeId, 3>& nodes, int count, const Feature& f) {
@@ -87,58 +74,153 @@ const ContactHistory<Dim>* ContactSystem<Dim>::find_history(const ParticleStore<
 }
 
 template <int Dim>
-bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
-  bool need = stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size();
-  if (!need) {
-    // Displacement plus radius growth (radius expansion) since the lists were built.
-    double d2max = 0.0, grown = 0.0;
-    for (std::size_t i = 0; i < particles.size(); ++i) {
-      d2max = std::max(d2max, norm2(particles.position[i] - pos_at_build_[i]));
-      grown = std::max(grown, particles.radius[i] - radius_at_build_[i]);
-    }
-    const double dmax = std::sqrt(d2max) + grown;
-    need = 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
+bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
+  if (stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size()) return true;
+  // Displacement plus radius growth (radius expansion) since the lists were built.
+  const std::size_t n = particles.size();
+  const V* x = particles.position.data();
+  const V* x0 = pos_at_build_.data();
+  const double* r = particles.radius.data();
+  const double* r0 = radius_at_build_.data();
+  double d2max = 0.0, grown = 0.0;
+  const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
+  FLEXDEM_OMP(parallel for schedule(static) num_threads(nt) reduction(max : d2max, grown) if (nt > 1))
+  for (std::size_t i = 0; i < n; ++i) {
+    d2max = std::max(d2max, norm2(x[i] - x0[i]));
+    grown = std::max(grown, r[i] - r0[i]);
   }
-  if (need) rebuild(particles, walls);
-  return need;
+  const double dmax = std::sqrt(d2max) + grown;
+  return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
 }
 
 template <int Dim>
-void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
+bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
+  if (!needs_rebuild(particles, walls)) return false;
+  rebuild(particles, walls, false);
+  return true;
+}
+
+template <int Dim>
+bool ContactSystem<Dim>::refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls) {
+  if (!needs_rebuild(particles, walls)) return false;
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool sorted = settings_.spatial_sort && particles.n_local > 1;
+  if (sorted) sort_slots(particles);
+  rebuild(particles, walls, sorted);
+  stats_.rebuild_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return true;
+}
+
+template <int Dim>
+void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
+  const std::size_t n = particles.size();
+  grid_.build(std::span<const V>(particles.position), 2.0 * particles.max_radius() + settings_.skin,
+              std::max<std::size_t>(8 * n, 64));
+  // Local slots in cell order (within a cell by slot: stable); ghosts keep theirs.
+  std::vector<std::uint32_t> order;
+  order.reserve(n);
+  for (std::uint32_t s : grid_.cell_order())
+    if (s < particles.n_local) order.push_back(s);
+  for (std::size_t s = particles.n_local; s < n; ++s) order.push_back(static_cast<std::uint32_t>(s));
+  bool identity = true;
+  for (std::size_t k = 0; k < n && identity; ++k) identity = order[k] == k;
+  if (identity) return;
+  particles.permute(order);
+  std::vector<std::uint32_t> new_of_old(n);
+  for (std::size_t k = 0; k < n; ++k) new_of_old[order[k]] = static_cast<std::uint32_t>(k);
+  grid_.renumber(new_of_old);
+  moved_from_ = std::move(order);
+}
+
+namespace {
+
+/// Sorts each CSR row of `values` by key(value) (rows are short: insertion sort).
+template <class T, class Key>
+void sort_rows(const std::vector<std::uint32_t>& start, std::vector<T>& values, Key key) {
+  for (std::size_t r = 0; r + 1 < start.size(); ++r) {
+    for (std::uint32_t a = start[r] + 1; a < start[r + 1]; ++a) {
+      const T v = values[a];
+      const auto kv = key(v);
+      std::uint32_t b = a;
+      for (; b > start[r] && key(values[b - 1]) > kv; --b) values[b] = values[b - 1];
+      values[b] = v;
+    }
+  }
+}
+
+/// CSR rows from (row, value) items by a counting sort (order within a row: as found).
+template <class T>
+void counting_csr(std::size_t rows, const std::vector<std::pair<std::uint32_t, T>>& items,
+                  std::vector<std::uint32_t>& start, std::vector<T>& values) {
+  start.assign(rows + 1, 0);
+  for (const auto& it : items) ++start[it.first + 1];
+  for (std::size_t r = 0; r < rows; ++r) start[r + 1] += start[r];
+  values.resize(items.size());
+  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+  for (const auto& it : items) values[fill[it.first]++] = it.second;
+}
+
+}  // namespace
+
+template <int Dim>
+void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built) {
   const std::size_t n = particles.size();
   const double skin = settings_.skin;
   const double rmax = particles.max_radius();
 
-  // Old history, keyed by identity.
+  // The old lists, for the history transfer.
+  std::vector<std::uint32_t> old_pair_start, old_wall_start, moved_from;
+  std::vector<ParticleId> old_pair_jid, old_row_id;
+  std::vector<PieceId> old_wall_piece;
+  std::vector<ContactHistory<Dim>> old_pair_hist, old_wall_hist;
+  old_pair_start.swap(pair_start_);
+  old_pair_jid.swap(pair_jid_);
+  old_pair_hist.swap(pair_hist_);
+  old_wall_start.swap(wall_start_);
+  old_wall_piece.swap(wall_piece_);
+  old_wall_hist.swap(wall_hist_);
+  old_row_id.swap(row_id_);
+  moved_from.swap(moved_from_);
+
+  // Restored history (checkpoint), keyed by identity.
   using PairKey = std::pair<ParticleId, ParticleId>;
   using WallKey = std::pair<ParticleId, PieceId>;
-  HistoryIndex<PairKey, ContactHistory<Dim>> old_pairs;
-  HistoryIndex<WallKey, ContactHistory<Dim>> old_walls;
-  if (has_restored_) {
+  HistoryIndex<PairKey, ContactHistory<Dim>> restored_pairs;
+  HistoryIndex<WallKey, ContactHistory<Dim>> restored_walls;
+  const bool from_restored = has_restored_;
+  if (from_restored) {
     for (std::size_t k = 0; k < restored_.pair_a.size(); ++k) {
       const auto a = restored_.pair_a[k], b = restored_.pair_b[k];
-      old_pairs.entries.push_back({{std::min(a, b), std::max(a, b)}, restored_.pair_hist[k]});
+      restored_pairs.entries.push_back({{std::min(a, b), std::max(a, b)}, restored_.pair_hist[k]});
     }
     for (std::size_t k = 0; k < restored_.wall_particle.size(); ++k)
-      old_walls.entries.push_back({{restored_.wall_particle[k], restored_.wall_piece[k]}, restored_.wall_hist[k]});
+      restored_walls.entries.push_back({{restored_.wall_particle[k], restored_.wall_piece[k]}, restored_.wall_hist[k]});
+    restored_pairs.sort();
+    restored_walls.sort();
     has_restored_ = false;
     restored_ = {};
-  } else {
-    for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
-      for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e)
-        if (!is_zero(pair_hist_[e])) {
-          const ParticleId a = pair_ids_[e].first, b = pair_ids_[e].second;
-          old_pairs.entries.push_back({{a, b}, pair_hist_[e]});
-        }
-    for (std::size_t i = 0; i + 1 < wall_start_.size(); ++i)
-      for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e)
-        if (!is_zero(wall_hist_[e])) old_walls.entries.push_back({{wall_ids_[e], wall_piece_[e]}, wall_hist_[e]});
   }
-  old_pairs.sort();
-  old_walls.sort();
 
-  // Particle pairs within r_i + r_j + skin, owned by the lower id.
-  grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
+  // The old row of each slot: where refresh() moved it from, checked by identity; a slot
+  // whose particle came from elsewhere (slots exchanged by hand) is looked up by identity.
+  std::vector<std::pair<ParticleId, std::uint32_t>> old_by_id;
+  const std::size_t old_rows = old_row_id.size();
+  auto old_row = [&](std::size_t k) -> std::size_t {
+    const ParticleId id = particles.id[k];
+    const std::size_t guess = moved_from.size() == n ? moved_from[k] : k;
+    if (guess < old_rows && old_row_id[guess] == id) return guess;
+    if (old_by_id.empty() && old_rows > 0) {
+      old_by_id.reserve(old_rows);
+      for (std::size_t s = 0; s < old_rows; ++s) old_by_id.push_back({old_row_id[s], static_cast<std::uint32_t>(s)});
+      std::sort(old_by_id.begin(), old_by_id.end());
+    }
+    const auto it = std::lower_bound(old_by_id.begin(), old_by_id.end(), std::pair<ParticleId, std::uint32_t>{id, 0});
+    return it != old_by_id.end() && it->first == id ? it->second : old_rows;
+  };
+
+  // Particle pairs within r_i + r_j + skin, owned by the lower id, rows sorted by partner id.
+  if (!grid_built)
+    grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
   std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs;
   pairs.reserve(n * (Dim == 2 ? 4 : 8));
   grid_.for_each_candidate_pair([&](std::uint32_t i, std::uint32_t j) {
@@ -147,16 +229,31 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     if (particles.id[j] < particles.id[i]) std::swap(i, j);
     pairs.push_back({i, j});
   });
-  to_csr(n, pairs, pair_start_, pair_j_,
-         [&](std::uint32_t a, std::uint32_t b) { return particles.id[a] < particles.id[b]; });
-  pair_hist_.assign(pair_j_.size(), ContactHistory<Dim>{});
-  pair_fn_.assign(pair_j_.size(), 0.0);
-  pair_ids_.resize(pair_j_.size());
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      pair_ids_[e] = {particles.id[i], particles.id[pair_j_[e]]};
-      if (const auto* h = old_pairs.find(pair_ids_[e])) pair_hist_[e] = *h;
+  counting_csr(n, pairs, pair_start_, pair_j_);
+  sort_rows(pair_start_, pair_j_, [&](std::uint32_t j) { return particles.id[j]; });
+  const std::size_t np = pair_j_.size();
+  pair_hist_.assign(np, ContactHistory<Dim>{});
+  pair_fn_.assign(np, 0.0);
+  pair_jid_.resize(np);
+  for (std::size_t e = 0; e < np; ++e) pair_jid_[e] = particles.id[pair_j_[e]];
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
+    if (b == e_end) continue;
+    if (from_restored) {
+      for (std::uint32_t e = b; e < e_end; ++e)
+        if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) pair_hist_[e] = *h;
+      continue;
     }
+    const std::size_t o = old_row(k);
+    if (o >= old_rows) continue;
+    // Both rows sorted by partner id: one merge.
+    std::uint32_t q = old_pair_start[o];
+    const std::uint32_t q_end = old_pair_start[o + 1];
+    for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
+      while (q < q_end && old_pair_jid[q] < pair_jid_[e]) ++q;
+      if (q < q_end && old_pair_jid[q] == pair_jid_[e]) pair_hist_[e] = old_pair_hist[q++];
+    }
+  }
 
   // Particle-wall candidates within r + skin of an active piece.
   std::vector<std::pair<std::uint32_t, PieceId>> near;
@@ -192,17 +289,31 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) near.push_back({i, p});
     });
   }
-  to_csr(n, near, wall_start_, wall_piece_, [](PieceId a, PieceId b) { return a < b; });
-  wall_hist_.assign(wall_piece_.size(), ContactHistory<Dim>{});
-  wall_fn_.assign(wall_piece_.size(), 0.0);
-  wall_point_.assign(wall_piece_.size(), V{});
-  wall_ids_.resize(wall_piece_.size());
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e) {
-      wall_ids_[e] = particles.id[i];
-      if (const auto* h = old_walls.find({particles.id[i], wall_piece_[e]})) wall_hist_[e] = *h;
+  counting_csr(n, near, wall_start_, wall_piece_);
+  sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
+  const std::size_t nw = wall_piece_.size();
+  wall_hist_.assign(nw, ContactHistory<Dim>{});
+  wall_fn_.assign(nw, 0.0);
+  wall_point_.assign(nw, V{});
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::uint32_t b = wall_start_[k], e_end = wall_start_[k + 1];
+    if (b == e_end) continue;
+    if (from_restored) {
+      for (std::uint32_t e = b; e < e_end; ++e)
+        if (const auto* h = restored_walls.find({particles.id[k], wall_piece_[e]})) wall_hist_[e] = *h;
+      continue;
     }
+    const std::size_t o = old_row(k);
+    if (o >= old_rows) continue;
+    std::uint32_t q = old_wall_start[o];
+    const std::uint32_t q_end = old_wall_start[o + 1];
+    for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
+      while (q < q_end && old_wall_piece[q] < wall_piece_[e]) ++q;
+      if (q < q_end && old_wall_piece[q] == wall_piece_[e]) wall_hist_[e] = old_wall_hist[q++];
+    }
+  }
 
+  row_id_ = particles.id;
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
   walls.reset_motion();
@@ -214,55 +325,183 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
 template <int Dim>
 void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx) {
   const std::size_t rebuilds = stats_.rebuilds;
+  const double rebuild_seconds = stats_.rebuild_seconds;
   stats_ = ContactStats{};
   stats_.rebuilds = rebuilds;
-  particle_pass(particles, ctx.dt);
-  wall_pass(particles, walls, ctx.dt);
+  stats_.rebuild_seconds = rebuild_seconds;
+  walls.clear_loads();
+
+  const std::size_t n = particles.size();
+  const ContactParams& law = settings_.particle;
+  const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
+  auto pair_rows = [&](SlotRange rows, Halo* halo, PassStats& st) {
+    if (rolling) {
+      if (damping) particle_rows<true, true>(particles, ctx.dt, rows, halo, st);
+      else particle_rows<true, false>(particles, ctx.dt, rows, halo, st);
+    } else {
+      if (damping) particle_rows<false, true>(particles, ctx.dt, rows, halo, st);
+      else particle_rows<false, false>(particles, ctx.dt, rows, halo, st);
+    }
+  };
+
+  const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
+  if (nt <= 1) {
+    PassStats pp, wp;
+    pair_rows(SlotRange{0, n}, nullptr, pp);
+    stats_.particle_contacts = pp.contacts;
+    stats_.sliding = pp.sliding;
+    wp.force_sum = pp.force_sum;  // one running sum over both passes
+    wall_rows(particles, walls, ctx.dt, SlotRange{0, n}, nullptr, wp);
+    stats_.wall_contacts = wp.contacts;
+    stats_.sliding += wp.sliding;
+    stats_.contact_force_sum = wp.force_sum;
+    return;
+  }
+
+  if (halo_.size() < static_cast<std::size_t>(nt)) halo_.resize(static_cast<std::size_t>(nt));
+  if (thread_loads_.size() < static_cast<std::size_t>(nt)) thread_loads_.resize(static_cast<std::size_t>(nt));
+  for (auto& h : halo_) {
+    if (h.force.size() != n) {
+      h.force.assign(n, V{});
+      h.moment.assign(n, R{});
+    }
+    h.lo = ~std::size_t{0};
+    h.hi = 0;
+  }
+  std::vector<PassStats> pp(static_cast<std::size_t>(nt)), wp(static_cast<std::size_t>(nt));
+  int team = 1;
+  FLEXDEM_OMP(parallel num_threads(nt))
+  {
+    const int t = thread_index(), m = team_size();
+    if (t == 0) team = m;
+    const SlotRange own = block(t, n, m);
+    pair_rows(own, &halo_[static_cast<std::size_t>(t)], pp[static_cast<std::size_t>(t)]);
+    FLEXDEM_OMP(barrier)
+    // Halo contributions to my slots, in thread order; the buffers are left zero.
+    for (int u = 0; u < m; ++u) {
+      if (u == t) continue;
+      Halo& h = halo_[static_cast<std::size_t>(u)];
+      const std::size_t first = std::max(own.first, h.lo), last = std::min(own.last, h.hi + 1);
+      for (std::size_t k = first; k < last; ++k) {
+        particles.force[k] += h.force[k];
+        particles.moment[k] += h.moment[k];
+        h.force[k] = V{};
+        h.moment[k] = R{};
+      }
+    }
+    // Walls: each thread its own rows, loads into its own buffer (thread 0: the walls').
+    PieceLoad<Dim>* loads = nullptr;
+    if (t > 0) {
+      auto& buf = thread_loads_[static_cast<std::size_t>(t)];
+      buf.assign(walls.piece_count(), PieceLoad<Dim>{});
+      loads = buf.data();
+    }
+    wall_rows(particles, walls, ctx.dt, own, loads, wp[static_cast<std::size_t>(t)]);
+  }
+  for (int u = 1; u < team; ++u) {
+    const auto& buf = thread_loads_[static_cast<std::size_t>(u)];
+    for (PieceId p = 0; p < buf.size(); ++p) {
+      PieceLoad<Dim>& L = walls.load(p);
+      L.force += buf[p].force;
+      L.normal_force += buf[p].normal_force;
+      L.kn_sum += buf[p].kn_sum;
+      L.contacts += buf[p].contacts;
+    }
+  }
+  double sum = 0.0;
+  for (int u = 0; u < team; ++u) {
+    const auto& a = pp[static_cast<std::size_t>(u)];
+    stats_.particle_contacts += a.contacts;
+    stats_.sliding += a.sliding;
+    sum += a.force_sum;
+  }
+  for (int u = 0; u < team; ++u) {
+    const auto& a = wp[static_cast<std::size_t>(u)];
+    stats_.wall_contacts += a.contacts;
+    stats_.sliding += a.sliding;
+    sum += a.force_sum;
+  }
+  stats_.contact_force_sum = sum;
 }
 
 template <int Dim>
-void ContactSystem<Dim>::particle_pass(ParticleStore<Dim>& P, double dt) {
-  const ContactParams& law = settings_.particle;
-  const std::size_t n = P.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      const std::uint32_t j = pair_j_[e];
-      const V d = P.position[j] - P.position[i];
-      const double rsum = P.radius[i] + P.radius[j];
+template <bool Rolling, bool Damping>
+void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st) {
+  const ContactParams law = settings_.particle;
+  const V* x = P.position.data();
+  const V* v = P.velocity.data();
+  const R* w = P.omega.data();
+  const double* rad = P.radius.data();
+  const double* mass = P.mass.data();
+  V* F = P.force.data();
+  R* M = P.moment.data();
+  V* HF = halo ? halo->force.data() : nullptr;
+  R* HM = halo ? halo->moment.data() : nullptr;
+  std::size_t lo = ~std::size_t{0}, hi = 0;
+  const std::uint32_t* start = pair_start_.data();
+  const std::uint32_t* pj = pair_j_.data();
+  ContactHistory<Dim>* hist = pair_hist_.data();
+  double* fn_out = pair_fn_.data();
+  PassStats s;
+  for (std::size_t i = rows.first; i < rows.last; ++i) {
+    const std::uint32_t e_end = start[i + 1];
+    std::uint32_t e = start[i];
+    if (e == e_end) continue;
+    const V xi = x[i];
+    const double Ri = rad[i];
+    for (; e < e_end; ++e) {
+      const std::uint32_t j = pj[e];
+      const V d = x[j] - xi;
+      const double rsum = Ri + rad[j];
       const double dist2 = norm2(d);
       if (dist2 >= rsum * rsum || dist2 == 0.0) {
-        pair_hist_[e] = ContactHistory<Dim>{};
-        pair_fn_[e] = 0.0;
+        hist[e] = ContactHistory<Dim>{};
+        fn_out[e] = 0.0;
         continue;
       }
+      const double Rj = rad[j];
       const double dist = std::sqrt(dist2);
       const V nrm = d / dist;
       const double overlap = rsum - dist;
-      const V ri = (P.radius[i] - 0.5 * overlap) * nrm;   // centre of i -> contact point
-      const V rj = -(P.radius[j] - 0.5 * overlap) * nrm;  // centre of j -> contact point
+      const V ri = (Ri - 0.5 * overlap) * nrm;   // centre of i -> contact point
+      const V rj = -((Rj - 0.5 * overlap) * nrm);  // centre of j -> contact point
       ContactKinematics<Dim> k;
       k.normal = nrm;
       k.overlap = overlap;
-      k.rel_velocity = (P.velocity[j] + cross(P.omega[j], rj)) - (P.velocity[i] + cross(P.omega[i], ri));
-      k.rel_omega = P.omega[j] - P.omega[i];
-      k.rbar = P.radius[i] * P.radius[j] / rsum;
-      k.mass_eff = P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]);
-      const ContactForce<Dim> f = evaluate_contact(law, k, pair_hist_[e], dt);
-      P.force[i] += f.force;
-      P.force[j] -= f.force;
-      P.moment[i] += cross(ri, f.force) + f.rolling_moment;
-      P.moment[j] += cross(rj, -f.force) - f.rolling_moment;
-      pair_fn_[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
-      ++stats_.particle_contacts;
-      stats_.sliding += f.sliding ? 1 : 0;
-      stats_.contact_force_sum += norm(f.force);
+      k.rel_velocity = (v[j] + cross(w[j], rj)) - (v[i] + cross(w[i], ri));
+      k.rel_omega = w[j] - w[i];
+      if constexpr (Rolling) k.rbar = Ri * Rj / rsum;
+      if constexpr (Damping) k.mass_eff = mass[i] * mass[j] / (mass[i] + mass[j]);
+      const ContactForce<Dim> f = evaluate_contact_as<Dim, Rolling, Damping>(law, k, hist[e], dt);
+      F[i] += f.force;
+      M[i] += cross(ri, f.force) + f.rolling_moment;
+      const R mj = cross(rj, -f.force) - f.rolling_moment;
+      if (!HF || (j >= rows.first && j < rows.last)) {
+        F[j] -= f.force;
+        M[j] += mj;
+      } else {
+        HF[j] -= f.force;
+        HM[j] += mj;
+        lo = std::min<std::size_t>(lo, j);
+        hi = std::max<std::size_t>(hi, j);
+      }
+      fn_out[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
+      ++s.contacts;
+      s.sliding += f.sliding ? 1 : 0;
+      s.force_sum += norm(f.force);
     }
   }
+  (void)mass;
+  if (halo) {
+    halo->lo = lo;
+    halo->hi = hi;
+  }
+  st = s;
 }
 
 template <int Dim>
-void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double dt) {
-  W.clear_loads();
+void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows,
+                                   PieceLoad<Dim>* loads, PassStats& st) {
   struct Candidate {
     std::uint32_t entry;
     ClosestPoint<Dim> cp;
@@ -272,23 +511,25 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     int shares;  // pieces the owned contact is split among
   };
   std::vector<Candidate> cand;
-  const std::size_t n = P.size();
-  for (std::size_t i = 0; i < n; ++i) {
+  PassStats s = st;  // the serial pass continues the particle pass's running sum
+  for (std::size_t i = rows.first; i < rows.last; ++i) {
     const std::uint32_t b = wall_start_[i], e_end = wall_start_[i + 1];
     if (b == e_end) continue;
     const double r = P.radius[i];
-    const V& x = P.position[i];
+    const V x = P.position[i];
     cand.clear();
+    bool meshed_touch = false;  // a touching segment/triangle candidate: features may be shared
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       Candidate c{e, {}, 0.0, false, -1, 1};
-      if (W.piece(p).kind == PieceKind::Plane) {
+      const PieceKind kind = W.piece(p).kind;
+      if (kind == PieceKind::Plane) {
         const Plane<Dim>& pl = W.plane_of(p);
         const auto pd = plane_distance(pl, x);
         c.cp.point = x - pd.distance * pl.normal;
         c.distance = pd.distance;  // signed: a centre behind the plane is pushed back out
         c.touching = pd.inside && pd.distance < r;
-      } else if (W.piece(p).kind == PieceKind::Cylinder) {
+      } else if (kind == PieceKind::Cylinder) {
         const auto cd = cylinder_distance(W.cylinder_of(p), x);
         c.cp.point = x + cd.distance * cd.outward;
         c.distance = cd.distance;  // signed, like a plane
@@ -297,30 +538,34 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.cp = closest_on_piece(W, p, x);
         c.distance = std::sqrt(c.cp.distance2);
         c.touching = c.distance < r && c.distance > 1e-12 * r;
+        meshed_touch = meshed_touch || c.touching;
       }
       cand.push_back(c);
     }
     // Shared edges and vertices: a face contact on a piece that holds the
     // feature wins; otherwise the feature's contact counts once, its load split.
-    auto holds = [&](const Candidate& c, const Feature& f) {
-      const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
-      const bool meshed = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
-      return meshed && piece_has_feature(pc.nodes, Dim, f);
-    };
-    for (Candidate& ca : cand) {
-      if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
-      for (const Candidate& co : cand)
-        if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
-    }
-    for (std::size_t a = 0; a < cand.size(); ++a) {
-      Candidate& ca = cand[a];
-      if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
-      for (std::size_t o = 0; o < a; ++o) {
-        Candidate& co = cand[o];
-        if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
-          ca.owner = static_cast<int>(o);
-          ++co.shares;
-          break;
+    // (Planes and cylinders report face contacts only: nothing to share without a mesh.)
+    if (meshed_touch) {
+      auto holds = [&](const Candidate& c, const Feature& f) {
+        const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
+        const bool meshed = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
+        return meshed && piece_has_feature(pc.nodes, Dim, f);
+      };
+      for (Candidate& ca : cand) {
+        if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
+        for (const Candidate& co : cand)
+          if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
+      }
+      for (std::size_t a = 0; a < cand.size(); ++a) {
+        Candidate& ca = cand[a];
+        if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
+        for (std::size_t o = 0; o < a; ++o) {
+          Candidate& co = cand[o];
+          if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
+            ca.owner = static_cast<int>(o);
+            ++co.shares;
+            break;
+          }
         }
       }
     }
@@ -362,13 +607,13 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       P.moment[i] += cross(ri, f.force) + f.rolling_moment;
       wall_fn_[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
       wall_point_[e] = x + ri;
-      ++stats_.wall_contacts;
-      stats_.sliding += f.sliding ? 1 : 0;
-      stats_.contact_force_sum += norm(f.force);
+      ++s.contacts;
+      s.sliding += f.sliding ? 1 : 0;
+      s.force_sum += norm(f.force);
       // Loads on the wall: split among the pieces that share the feature.
       const double share = 1.0 / c.shares;
       auto add_load = [&](PieceId piece) {
-        PieceLoad<Dim>& L = W.load(piece);
+        PieceLoad<Dim>& L = loads ? loads[piece] : W.load(piece);
         L.force -= share * f.force;
         L.normal_force += share * f.normal_force;
         L.kn_sum += share * law.kn;
@@ -379,6 +624,7 @@ void ContactSystem<Dim>::wall_pass(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
     }
   }
+  st = s;
 }
 
 template class ContactSystem<2>;

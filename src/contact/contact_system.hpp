@@ -13,6 +13,7 @@
 #include "contact/contact_law.hpp"
 #include "contact/geometry.hpp"
 #include "contact/walls.hpp"
+#include "core/parallel.hpp"
 #include "core/types.hpp"
 #include "particles/particle_store.hpp"
 
@@ -22,6 +23,7 @@ struct ContactSettings {
   double skin = 0.0;                  // [m] Verlet skin; 0: derived (0.2 rmin... set by the engine)
   ContactParams particle;             // particle-particle
   std::vector<ContactParams> wall{ContactParams{}};  // particle-wall, indexed by Piece::material
+  bool spatial_sort = true;           // refresh(): local slots put in cell order at each rebuild
 };
 
 /// Counts and sums of the last force pass.
@@ -31,6 +33,7 @@ struct ContactStats {
   std::size_t sliding = 0;             // contacts at the Coulomb limit
   double contact_force_sum = 0.0;      // [N] sum of |F| over touching contacts
   std::size_t rebuilds = 0;            // broad-phase rebuilds since the start
+  double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting included)
 };
 
 template <int Dim>
@@ -42,11 +45,21 @@ class ContactSystem {
 
   /// Rebuilds the lists if the skin is used up. Returns true when it rebuilt.
   bool update(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// update() for the engine: when it rebuilds and settings().spatial_sort is on, the local
+  /// slots are first put in cell order, so that particles near in space are near in memory
+  /// (slots change; identities, history and the wall lists follow the particles).
+  bool refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// Whether the next update() rebuilds: stale, walls changed, or the skin is used up.
+  bool needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const;
   /// Forces and moments of all touching contacts added to the particles,
   /// and the per-piece loads of the walls (cleared first).
   void compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
 
   void request_rebuild() { stale_ = true; }
+  /// Threads of the force passes and the displacement check (0: the OpenMP default). The
+  /// result depends on the count only: reruns with the same count are bit-identical.
+  void set_threads(int threads) { threads_ = threads; }
+  int threads() const { return threads_; }
   const ContactStats& stats() const { return stats_; }
   const ContactSettings& settings() const { return settings_; }
   ContactSettings& settings() { return settings_; }
@@ -90,21 +103,39 @@ class ContactSystem {
   }
 
  private:
-  void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
-  void particle_pass(ParticleStore<Dim>& particles, double dt);
-  void wall_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, double dt);
+  using R = Rot<Dim>;
+  /// What one thread of a force pass counted.
+  struct PassStats {
+    std::size_t contacts = 0, sliding = 0;
+    double force_sum = 0.0;
+  };
+  /// One thread's share of the particle pass: its rows, forces on its own slots written
+  /// directly, on other slots into its buffer (halo, combined afterwards in thread order).
+  struct Halo {
+    std::vector<V> force;
+    std::vector<R> moment;
+    std::size_t lo = ~std::size_t{0}, hi = 0;  // slots written, [lo, hi]
+  };
+
+  void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
+  void sort_slots(ParticleStore<Dim>& particles);
+  template <bool Rolling, bool Damping>
+  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st);
+  void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
+                 PassStats& st);
 
   ContactSettings settings_;
   ContactStats stats_;
   CellGrid<Dim> grid_;
   bool stale_ = true;
+  int threads_ = 0;
 
-  // Particle pairs, CSR by the slot of the owner (the lower id of the two).
+  // Particle pairs, CSR by the slot of the owner (the lower id of the two), rows by partner id.
   std::vector<std::uint32_t> pair_start_;
   std::vector<std::uint32_t> pair_j_;
   std::vector<ContactHistory<Dim>> pair_hist_;
   std::vector<double> pair_fn_;             // normal force of the last pass, 0: not touching
-  std::vector<std::pair<ParticleId, ParticleId>> pair_ids_;  // identities, for history transfer
+  std::vector<ParticleId> pair_jid_;        // partner identities, for the history transfer
 
   // Particle-wall candidates, CSR by particle slot, rows sorted by piece id.
   std::vector<std::uint32_t> wall_start_;
@@ -112,11 +143,16 @@ class ContactSystem {
   std::vector<ContactHistory<Dim>> wall_hist_;
   std::vector<double> wall_fn_;
   std::vector<V> wall_point_;
-  std::vector<ParticleId> wall_ids_;
 
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;
+  std::vector<ParticleId> row_id_;          // identity of each row (slot) at the last build
+  std::vector<std::uint32_t> moved_from_;   // refresh(): old slot of each slot, empty: unmoved
   std::uint64_t walls_version_ = ~std::uint64_t{0};
+
+  // Per-thread scratch of the force passes (kept zero between passes).
+  std::vector<Halo> halo_;
+  std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;
 
   Saved restored_;
   bool has_restored_ = false;

@@ -27,7 +27,9 @@ StableStep stable_step(const ParticleStore<Dim>& p, const ContactSettings& c) {
 }
 
 template <int Dim>
-Simulation<Dim>::Simulation(SimulationSettings<Dim> s) : settings_(std::move(s)), contacts_(settings_.contact) {}
+Simulation<Dim>::Simulation(SimulationSettings<Dim> s) : settings_(std::move(s)), contacts_(settings_.contact) {
+  contacts_.set_threads(settings_.threads);
+}
 
 template <int Dim>
 WallController<Dim>& Simulation<Dim>::add_controller(std::unique_ptr<WallController<Dim>> c) {
@@ -65,7 +67,7 @@ void Simulation<Dim>::step() {
   const StepContext ctx{.dt = dt_, .index = step_, .time = time_};
   {
     ScopedStage t(profile_, Stage::Detect);
-    contacts_.update(particles_, walls_);  // broad phase only when the skin is used up
+    contacts_.refresh(particles_, walls_);  // broad phase (and spatial sort) only when the skin is used up
   }
   {
     ScopedStage t(profile_, Stage::Forces);
@@ -78,7 +80,7 @@ void Simulation<Dim>::step() {
   }
   {
     ScopedStage t(profile_, Stage::Integrate);
-    advance_particles(particles_, settings_.motion, dt_);  // v(t+dt/2) with damping, x(t+dt)
+    advance_particles(particles_, settings_.motion, dt_, settings_.threads);  // v(t+dt/2) with damping, x(t+dt)
   }
   {
     ScopedStage t(profile_, Stage::Walls);

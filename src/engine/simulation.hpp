@@ -19,6 +19,8 @@ struct SimulationSettings {
   IntegratorSettings<Dim> motion;   // local damping, gravity
   double dt = 0.0;                  // [s] 0: automatic, safety * stable
   double dt_safety = 0.3;           // (0, 1]
+  int threads = 0;                  // OpenMP threads of the step (0: the OpenMP default). Results
+                                    // depend on the count only: reruns with it are bit-identical
 };
 
 /// Time-step limits of a particle set under the given contact laws [s].
@@ -43,6 +45,11 @@ class Simulation {
   const ContactSystem<Dim>& contacts() const { return contacts_; }
   const SimulationSettings<Dim>& settings() const { return settings_; }
   IntegratorSettings<Dim>& motion() { return settings_.motion; }
+  /// Threads of the step from now on (0: the OpenMP default), as SimulationSettings::threads.
+  void set_threads(int threads) {
+    settings_.threads = threads;
+    contacts_.set_threads(threads);
+  }
 
   /// Controllers run in the order added, every step after the force pass.
   WallController<Dim>& add_controller(std::unique_ptr<WallController<Dim>> c);

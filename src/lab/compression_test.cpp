@@ -254,7 +254,11 @@ class Runner {
       if (rigid_walls) {
         for (double p : rigid_->wall_pressures(W)) worst = std::max(worst, std::abs(p / spec_.sigma3 - 1.0));
       } else {
+        // a flexible boundary is settled when its pieces agree too, not just their mean
+        // (Table 2 reads their spread at 0% strain): half the tolerance on the spread
         worst = std::max(worst, std::abs(lateral_->pressure(W) / spec_.sigma3 - 1.0));
+        const PieceStats ps = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
+        worst = std::max(worst, 2.0 * ps.std / spec_.sigma3);
       }
       const double ratio = sim_.unbalanced_force_ratio();
       report(static_cast<double>(k) / static_cast<double>(max_steps));
@@ -334,6 +338,12 @@ class Runner {
                     strain_rate_, strain_rate_ * d50_ * std::sqrt(density() / spec_.sigma3), h0_));
     platens_->strain(0.5 * strain_rate_ * h0_);
     shear_first_step_ = sim_.step_index();
+    // displacement and rotation fields (Figs. 20-22) count from the start of shearing
+    auto& p = sim_.particles();
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      p.reference[i] = p.position[i];
+      p.rotation[i] = Rot<Dim>{};
+    }
     table2_start_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
     record(true);
     snapshot();

@@ -12,10 +12,11 @@ struct IntegratorSettings {
 
 /// v(t+dt/2) = v(t-dt/2) + (F + F_d)/m dt, x(t+dt) = x(t) + v(t+dt/2) dt; the same
 /// for spins with the moment and the inertia. Local slots only; fixed ones skip.
+/// `threads`: 0 the OpenMP default; the result does not depend on it (particles are independent).
 template <int Dim>
-void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt);
+void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, int threads = 0);
 
-extern template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double);
-extern template void advance_particles<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double);
+extern template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, int);
+extern template void advance_particles<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double, int);
 
 }  // namespace flexdem

@@ -7,6 +7,8 @@
 // the integrator over the local ones only. Particles are addressed by slot in
 // the hot loops and by ParticleId everywhere that must survive reordering.
 #include <cstddef>
+#include <cstdint>
+#include <span>
 #include <utility>
 #include <vector>
 
@@ -103,6 +105,14 @@ struct ParticleStore {
   /// Copies slot `from` into slot `to` (sorting, removal).
   void copy_slot(std::size_t to, std::size_t from) {
     for_each_array([&](auto& v) { v[to] = v[from]; });
+  }
+  /// Reorders all slots: slot k receives what slot order[k] held (order: a permutation of
+  /// [0, size())). Spatial sorting; identities travel with the particles.
+  void permute(std::span<const std::uint32_t> order) {
+    for_each_array([&](auto& v) {
+      auto old = v;
+      for (std::size_t k = 0; k < order.size(); ++k) v[k] = old[order[k]];
+    });
   }
 };
 

@@ -236,3 +236,21 @@ TEST(Checkpoint, ResumingWithoutACheckpointIsAClearError) {
 
 }  // namespace
 }  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+TEST(TriaxialSmall, ACoarseMeshUnderHighPressureLetsNoParticleOut) {
+  // N_p = 8 (chords 0.38 D long, far wider than a sphere), N_l = 3, sigma3 = 2 MPa. The walls are
+  // stiffer than Table 1's (whose 1.2e7 N/m lets a 2 MPa force chain sink a sphere through any wall
+  // at the x1000 scale): this test is about the mesh staying closed, not about soft walls.
+  const LabRun r = run_preset("triaxial-small.toml", "triaxial_coarse",
+                              {"specimen.count=600", "test.nodes_per_ring=8", "test.layers=3", "servo.sigma3=2e6",
+                               "contact.wall.kn=1.2e9", "contact.wall.ks=1.0e9", "test.target_strain=0.02",
+                               "test.inertial_number=1e-3"});
+  EXPECT_EQ(r.summary.escaped_particles, 0u);
+  EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e6, 0.02 * 2e6);
+}
+
+}  // namespace
+}  // namespace flexdem

@@ -1,0 +1,13 @@
+# Benchmarks (configure with -DFLEXDEM_BUILD_BENCH=ON, or the `bench` preset).
+#   engine_bench: whole-engine throughput (particle-steps/s) on dense packings, 1 and 2 threads.
+#   micro_bench:  Google Benchmark timings of the neighbour build and the force passes.
+add_executable(engine_bench engine_bench.cpp)
+target_link_libraries(engine_bench PRIVATE flexdem_engine flexdem_warnings)
+
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(micro_bench micro_bench.cpp)
+  target_link_libraries(micro_bench PRIVATE flexdem_engine benchmark::benchmark flexdem_warnings)
+else()
+  message(STATUS "Google Benchmark not found: micro_bench is not built")
+endif()
