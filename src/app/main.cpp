@@ -91,7 +91,7 @@ int plot(const fs::path& exe, const std::vector<std::string>& dirs, const std::s
 }
 
 int run(const fs::path& exe, const std::string& config, std::string out_dir, const std::vector<std::string>& sets,
-        bool quiet, bool make_plots) {
+        bool quiet, bool make_plots, bool resume) {
   auto cfg = flexdem::ConfigReader::from_file(config);
   for (const auto& s : sets) cfg.apply_override(s);
   const flexdem::CompressionSpec spec = flexdem::read_compression_spec(cfg);
@@ -100,8 +100,13 @@ int run(const fs::path& exe, const std::string& config, std::string out_dir, con
   Progress progress(quiet);
   const auto summary = flexdem::run_compression_test(
       spec, out_dir, cfg.resolved_toml(),
-      [&](std::string_view stage, double strain, std::uint64_t step, double f) { progress(stage, strain, step, f); });
+      [&](std::string_view stage, double strain, std::uint64_t step, double f) { progress(stage, strain, step, f); },
+      resume);
   progress.clear();
+  if (!fs::exists(fs::path(out_dir) / "summary.json")) {  // stopped early (run.stop_after_steps)
+    if (!quiet) fmt::print(stderr, "stopped: resume with flexdem run {} -o {} --resume\n", config, out_dir);
+    return 0;
+  }
   if (!quiet)
     fmt::print(stderr, "done: {} (peak q {:.2f} kPa, sigma3 {:.3f} kPa, {} escaped)\n", out_dir,
                summary.peak_q / 1e3, summary.sigma3_mean_shear / 1e3, summary.escaped_particles);
@@ -149,6 +154,8 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--set", sets, "override a config key, e.g. --set servo.sigma3=1e5")->type_name("KEY=VALUE");
   run_cmd->add_flag("-q,--quiet", quiet, "no progress output");
   run_cmd->add_flag("--no-plot", no_plot, "do not make the plots at the end");
+  bool resume = false;
+  run_cmd->add_flag("--resume", resume, "continue from RUN_DIR/checkpoint.bin (same config and --set)");
 
   std::vector<std::string> plot_dirs;
   std::string plot_out;
@@ -172,7 +179,7 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   try {
-    if (*run_cmd) return run(exe, config, out_dir, sets, quiet, !no_plot);
+    if (*run_cmd) return run(exe, config, out_dir, sets, quiet, !no_plot, resume);
     if (*plot_cmd) return plot(exe, plot_dirs, plot_out, strains, quiet) == 0 ? 0 : 1;
     if (*study_cmd) return study(exe, study_config, study_out, jobs, quiet, !no_plot, dry_run);
   } catch (const flexdem::InputError& e) {
