@@ -155,11 +155,51 @@ void write_walls_vtp(const std::filesystem::path& path, const Walls<Dim>& walls,
   }
   std::vector<std::vector<std::int64_t>> cell_points;
   std::vector<PieceId> cell_piece;
+  // A cylinder is drawn as a band of quads (2D: its two lines) between the lowest and highest
+  // plane (the platens), or +-plane_half_size without planes.
+  double z_lo = 1e300, z_hi = -1e300;
+  for (std::size_t k = 0; k < walls.piece_count(); ++k)
+    if (walls.piece(static_cast<PieceId>(k)).kind == PieceKind::Plane) {
+      const double z = walls.plane_of(static_cast<PieceId>(k)).point[Dim - 1];
+      z_lo = std::min(z_lo, z);
+      z_hi = std::max(z_hi, z);
+    }
+  if (z_lo >= z_hi) {
+    z_lo = -plane_half_size;
+    z_hi = plane_half_size;
+  }
+  auto add_point = [&](const Vec<Dim>& x, const Vec<Dim>& v) {
+    pts.push_back(to3(x));
+    vel.push_back(to3(v));
+    return static_cast<std::int64_t>(pts.size() - 1);
+  };
   for (std::size_t k = 0; k < walls.piece_count(); ++k) {
     const auto p = static_cast<PieceId>(k);
     const Piece<Dim>& pc = walls.piece(p);
     if (!pc.active) continue;
     std::vector<std::int64_t> c;
+    if (pc.kind == PieceKind::Cylinder) {
+      const Cylinder& cyl = walls.cylinder_of(p);
+      constexpr int kSides = Dim == 2 ? 2 : 32;
+      for (int j = 0; j < kSides; ++j) {
+        std::vector<std::int64_t> quad;
+        for (int q = 0; q < (Dim == 2 ? 1 : 2); ++q) {
+          const double a = 2.0 * kPi * (j + q) / kSides;
+          Vec<Dim> dir{};
+          dir[0] = std::cos(a);
+          if constexpr (Dim == 3) dir[1] = std::sin(a);
+          for (double z : {z_lo, z_hi}) {
+            Vec<Dim> x = cyl.radius * dir;
+            x[Dim - 1] = z;
+            quad.push_back(add_point(x, cyl.radial_velocity * dir));
+          }
+        }
+        if constexpr (Dim == 3) std::swap(quad[2], quad[3]);  // (lo0, hi0, hi1, lo1) around the quad
+        cell_points.push_back(std::move(quad));
+        cell_piece.push_back(p);
+      }
+      continue;
+    }
     if (pc.kind != PieceKind::Plane) {
       for (int j = 0; j < Dim; ++j) c.push_back(pc.nodes[j]);
     } else {
