@@ -37,12 +37,11 @@
 #include <omp.h>
 #endif
 
-#include "engine/simulation.hpp"
-#include "io/packing.hpp"
-#include "lab/generate.hpp"
+#include "bench_common.hpp"
 
 namespace fs = std::filesystem;
 using namespace flexdem;
+using namespace flexdem::bench;
 
 namespace {
 
@@ -58,99 +57,6 @@ struct Options {
   fs::path dump;  // non-empty: final positions and velocities by id, one file per case
 };
 
-constexpr double kRmin = 2.0 / 3.0, kRatio = 2.0, kDensity = 2650.0;
-
-template <int Dim>
-std::size_t default_count() { return Dim == 3 ? 27600 : 13180; }
-template <int Dim>
-double target_porosity() { return Dim == 3 ? 0.362 : 0.159; }
-
-/// Box with sides (a, 2a) / (a, a, 2a) that holds the particles at the target porosity.
-template <int Dim>
-Vec<Dim> box_for(std::size_t count) {
-  const double solid = static_cast<double>(count) * mean_particle_volume<Dim>(kRmin, kRatio);
-  const double volume = solid / (1.0 - target_porosity<Dim>());
-  const double a = std::pow(volume / 2.0, 1.0 / Dim);
-  Vec<Dim> hi;
-  for (int d = 0; d < Dim; ++d) hi[d] = a;
-  hi[Dim - 1] = 2.0 * a;
-  return hi;
-}
-
-template <int Dim>
-void add_box_walls(Walls<Dim>& w, const Vec<Dim>& hi) {
-  for (int d = 0; d < Dim; ++d) {
-    Plane<Dim> lo_pl, hi_pl;
-    lo_pl.normal[d] = 1.0;
-    hi_pl.normal[d] = -1.0;
-    hi_pl.point[d] = hi[d];
-    w.add_plane(lo_pl);
-    w.add_plane(hi_pl);
-  }
-}
-
-ContactParams law_params(std::string_view law) {
-  ContactParams p{.law = LawKind::Linear, .kn = 1.2e8, .ks = 1.0e8, .friction = 0.2, .rolling_friction = 0.0};
-  if (law == "rrlinear") {
-    p.law = LawKind::RollingResistanceLinear;
-    p.rolling_friction = 0.31;
-  }
-  return p;
-}
-
-template <int Dim>
-void set_threads(SimulationSettings<Dim>& s, int t) {
-  // Engines without the setting (the baseline) use the OpenMP default set below.
-  if constexpr (requires { s.threads; }) s.threads = t;
-#if defined(_OPENMP)
-  omp_set_num_threads(t);
-#endif
-}
-
-/// The cached packing, built on first use.
-template <int Dim>
-std::vector<PackingRow<Dim>> packing(const Options& opt) {
-  const std::size_t n = default_count<Dim>();
-  const fs::path file = opt.cache / fmt::format("dense{}d_{}.csv", Dim, n);
-  if (fs::exists(file)) return read_packing<Dim>(file);
-  fmt::print("building the {}D packing ({} particles) into {} ...\n", Dim, n, file.string());
-  const Vec<Dim> hi = box_for<Dim>(n);
-  Region<Dim> box;
-  box.hi = hi;
-  const double fraction = Dim == 3 ? 0.72 : 0.75;
-  const auto cloud = generate_cloud(box, GenerateSpec{.count = n, .rmin = fraction * kRmin, .ratio = kRatio, .seed = 2024});
-  SimulationSettings<Dim> s;
-  s.contact.particle = law_params("linear");
-  s.contact.particle.friction = 0.0;  // frictionless preparation: the densest packing
-  s.contact.wall = {s.contact.particle};
-  s.contact.skin = 0.2;
-  s.motion.local_damping = 0.7;
-  s.dt = 1e-3;
-  Simulation<Dim> sim(s);
-  for (std::size_t i = 0; i < cloud.size(); ++i) sim.particles().add(i, cloud[i].centre, cloud[i].radius, kDensity);
-  add_box_walls(sim.walls(), hi);
-  sim.initialize();
-  // The exact final radii: the sampled radii / fraction.
-  const std::uint64_t grow_steps = 3000, relax_steps = 2000;
-  const double growth = std::pow(1.0 / fraction, 1.0 / static_cast<double>(grow_steps));
-  auto& p = sim.particles();
-  for (std::uint64_t k = 0; k < grow_steps; ++k) {
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      p.radius[i] *= growth;
-      p.mass[i] = ParticleStore<Dim>::particle_mass(p.radius[i], kDensity);
-      p.inertia[i] = ParticleStore<Dim>::particle_inertia(p.mass[i], p.radius[i]);
-    }
-    sim.step();
-  }
-  sim.run(relax_steps);
-  fmt::print("  done: {} contacts/particle, unbalanced force ratio {:.3g}\n",
-             2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / static_cast<double>(n),
-             sim.unbalanced_force_ratio());
-  fs::create_directories(opt.cache);
-  write_packing(file, sim.particles());
-  return read_packing<Dim>(file);
-}
-
 double cpu_seconds() {
   timespec t{};
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
@@ -164,6 +70,7 @@ struct Result {
   std::uint64_t rebuilds = 0;    // during the timed steps
   double contacts_per_particle = 0.0;
   double candidates_per_particle = 0.0;
+  double sliding = 0.0;          // fraction of the contacts at the Coulomb limit (last step)
   std::array<double, static_cast<std::size_t>(Stage::Count)> share{};  // of the timed steps
   double check = 0.0;            // sum |x| of the final state (same physics => same to roundoff)
 };
@@ -173,18 +80,8 @@ Result run_case(const Options& opt, const std::vector<PackingRow<Dim>>& rows, st
   const std::uint64_t steps = Dim == 3 ? opt.steps3 : opt.steps2;
   Result best;
   for (int rep = 0; rep < opt.repeat; ++rep) {
-    SimulationSettings<Dim> s;
-    s.contact.particle = law_params(law);
-    s.contact.wall = {s.contact.particle};
-    s.contact.skin = 0.2;
-    s.motion.local_damping = law == "rrlinear" ? 0.7 : 0.0;
-    s.dt = 1e-3;
-    set_threads(s, threads);
-    if constexpr (requires { s.contact.spatial_sort; }) s.contact.spatial_sort = opt.sort;
-    Simulation<Dim> sim(s);
-    for (std::size_t i = 0; i < rows.size(); ++i) sim.particles().add(i, rows[i].x, rows[i].r, kDensity);
-    add_box_walls(sim.walls(), box_for<Dim>(rows.size()));
-    sim.initialize();
+    Simulation<Dim> sim(case_settings<Dim>(law, threads, opt.sort));
+    load(sim, rows);
     sim.run(opt.warmup);
     const Profile before = sim.profile();
     const std::uint64_t rebuilds0 = sim.contacts().stats().rebuilds;
@@ -202,6 +99,8 @@ Result run_case(const Options& opt, const std::vector<PackingRow<Dim>>& rows, st
       const double n = static_cast<double>(rows.size());
       best.contacts_per_particle = 2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n;
       best.candidates_per_particle = 2.0 * static_cast<double>(sim.contacts().candidate_pairs()) / n;
+      const auto& st = sim.contacts().stats();
+      best.sliding = static_cast<double>(st.sliding) / static_cast<double>(std::max<std::size_t>(1, st.particle_contacts + st.wall_contacts));
       const Profile& after = sim.profile();
       for (std::size_t k = 0; k < best.share.size(); ++k) {
         const auto st = static_cast<Stage>(k);
@@ -263,13 +162,13 @@ int compare(const fs::path& a, const fs::path& b) {
 
 template <int Dim>
 void run_dim(const Options& opt) {
-  const auto rows = packing<Dim>(opt);
+  const auto rows = packing<Dim>(opt.cache);
   const std::uint64_t steps = Dim == 3 ? opt.steps3 : opt.steps2;
   fmt::print("\n{}D: {} particles, {} warm-up + {} timed steps, best of {}\n", Dim, rows.size(), opt.warmup, steps,
              opt.repeat);
-  fmt::print("{:<9} {:>3} {:>12} {:>7} {:>8} {:>11} {:>6} {:>6}   {:>6} {:>6} {:>6} {:>6}  {}\n", "law", "thr",
-             "p-steps/s", "x 1thr", "x linear", "cpu-rate", "c/p", "cand/p", "detect", "forces", "integ", "walls",
-             "rebuilds");
+  fmt::print("{:<9} {:>3} {:>12} {:>7} {:>8} {:>11} {:>6} {:>6} {:>6}   {:>6} {:>6} {:>6} {:>6}  {}\n", "law", "thr",
+             "p-steps/s", "x 1thr", "x linear", "cpu-rate", "c/p", "cand/p", "slide", "detect", "forces", "integ",
+             "walls", "rebuilds");
   std::vector<std::vector<Result>> res(opt.laws.size());
   for (std::size_t l = 0; l < opt.laws.size(); ++l)
     for (std::size_t t = 0; t < opt.threads.size(); ++t) {
@@ -277,10 +176,10 @@ void run_dim(const Options& opt) {
       const Result& r = res[l].back();
       const double vs1 = r.rate / res[l][0].rate;
       const double vslin = r.rate / res[0][t].rate;
-      fmt::print("{:<9} {:>3} {:>12.4g} {:>7.2f} {:>8.2f} {:>11.4g} {:>6.2f} {:>6.2f}   {:>5.1f}% {:>5.1f}% {:>5.1f}% "
-                 "{:>5.1f}%  {}   (check {:.15g})\n",
+      fmt::print("{:<9} {:>3} {:>12.4g} {:>7.2f} {:>8.2f} {:>11.4g} {:>6.2f} {:>6.2f} {:>6.2f}   {:>5.1f}% {:>5.1f}% "
+                 "{:>5.1f}% {:>5.1f}%  {}   (check {:.15g})\n",
                  opt.laws[l], opt.threads[t], r.rate, vs1, vslin, r.cpu_rate, r.contacts_per_particle,
-                 r.candidates_per_particle,
+                 r.candidates_per_particle, r.sliding,
                  100 * r.share[0], 100 * r.share[1], 100 * r.share[3], 100 * r.share[4], r.rebuilds, r.check);
       std::fflush(stdout);
     }

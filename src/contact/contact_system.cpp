@@ -1,8 +1,11 @@
 #include "contact/contact_system.hpp"
 
+#include "contact/pair_kernel.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <utility>
 
 namespace flexdem {
@@ -71,6 +74,22 @@ const ContactHistory<Dim>* ContactSystem<Dim>::find_history(const ParticleStore<
       if ((x == a && y == b) || (x == b && y == a)) return &pair_hist_[e];
     }
   return nullptr;
+}
+
+template <int Dim>
+const ContactStats& ContactSystem<Dim>::stats() const {
+  if (force_sum_stale_) {
+    // |F| = |F_s - F_n n| = sqrt(F_n^2 + |F_s|^2): the stored shear force lies in the contact
+    // plane. In list order, whatever the thread count.
+    double sum = 0.0;
+    for (std::size_t e = 0; e < pair_fn_.size(); ++e)
+      if (pair_fn_[e] > 0.0) sum += std::sqrt(pair_fn_[e] * pair_fn_[e] + norm2(pair_hist_[e].shear_force));
+    for (std::size_t e = 0; e < wall_fn_.size(); ++e)
+      if (wall_fn_[e] > 0.0) sum += std::sqrt(wall_fn_[e] * wall_fn_[e] + norm2(wall_hist_[e].shear_force));
+    stats_.contact_force_sum = sum;
+    force_sum_stale_ = false;
+  }
+  return stats_;
 }
 
 template <int Dim>
@@ -164,6 +183,7 @@ void counting_csr(std::size_t rows, const std::vector<std::pair<std::uint32_t, T
 
 template <int Dim>
 void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built) {
+  if (force_sum_stale_) (void)stats();  // from the lists it describes
   const std::size_t n = particles.size();
   const double skin = settings_.skin;
   const double rmax = particles.max_radius();
@@ -173,9 +193,11 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   std::vector<ParticleId> old_pair_jid, old_row_id;
   std::vector<PieceId> old_wall_piece;
   std::vector<ContactHistory<Dim>> old_pair_hist, old_wall_hist;
+  std::vector<double> old_pair_fn;
   old_pair_start.swap(pair_start_);
   old_pair_jid.swap(pair_jid_);
   old_pair_hist.swap(pair_hist_);
+  old_pair_fn.swap(pair_fn_);
   old_wall_start.swap(wall_start_);
   old_wall_piece.swap(wall_piece_);
   old_wall_hist.swap(wall_hist_);
@@ -233,15 +255,21 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   sort_rows(pair_start_, pair_j_, [&](std::uint32_t j) { return particles.id[j]; });
   const std::size_t np = pair_j_.size();
   pair_hist_.assign(np, ContactHistory<Dim>{});
-  pair_fn_.assign(np, 0.0);
+  pair_fn_.assign(np, 0.0);  // with the history: the last pass's normal force (see particle_rows)
   pair_jid_.resize(np);
+  pair_i_.resize(np);
   for (std::size_t e = 0; e < np; ++e) pair_jid_[e] = particles.id[pair_j_[e]];
+  for (std::size_t k = 0; k < n; ++k)
+    for (std::uint32_t e = pair_start_[k]; e < pair_start_[k + 1]; ++e) pair_i_[e] = static_cast<std::uint32_t>(k);
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) continue;
     if (from_restored) {
       for (std::uint32_t e = b; e < e_end; ++e)
-        if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) pair_hist_[e] = *h;
+        if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) {
+          pair_hist_[e] = *h;
+          pair_fn_[e] = 1e-300;  // touching at the checkpoint
+        }
       continue;
     }
     const std::size_t o = old_row(k);
@@ -251,7 +279,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     const std::uint32_t q_end = old_pair_start[o + 1];
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
       while (q < q_end && old_pair_jid[q] < pair_jid_[e]) ++q;
-      if (q < q_end && old_pair_jid[q] == pair_jid_[e]) pair_hist_[e] = old_pair_hist[q++];
+      if (q < q_end && old_pair_jid[q] == pair_jid_[e]) {
+        pair_hist_[e] = old_pair_hist[q];
+        pair_fn_[e] = old_pair_fn[q++];
+      }
     }
   }
 
@@ -329,6 +360,7 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
   stats_ = ContactStats{};
   stats_.rebuilds = rebuilds;
   stats_.rebuild_seconds = rebuild_seconds;
+  force_sum_stale_ = true;
   walls.clear_loads();
 
   const std::size_t n = particles.size();
@@ -348,13 +380,10 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
   if (nt <= 1) {
     PassStats pp, wp;
     pair_rows(SlotRange{0, n}, nullptr, pp);
-    stats_.particle_contacts = pp.contacts;
-    stats_.sliding = pp.sliding;
-    wp.force_sum = pp.force_sum;  // one running sum over both passes
     wall_rows(particles, walls, ctx.dt, SlotRange{0, n}, nullptr, wp);
+    stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
-    stats_.sliding += wp.sliding;
-    stats_.contact_force_sum = wp.force_sum;
+    stats_.sliding = pp.sliding + wp.sliding;
     return;
   }
 
@@ -408,90 +437,172 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
       L.contacts += buf[p].contacts;
     }
   }
-  double sum = 0.0;
   for (int u = 0; u < team; ++u) {
     const auto& a = pp[static_cast<std::size_t>(u)];
+    const auto& b = wp[static_cast<std::size_t>(u)];
     stats_.particle_contacts += a.contacts;
-    stats_.sliding += a.sliding;
-    sum += a.force_sum;
+    stats_.wall_contacts += b.contacts;
+    stats_.sliding += a.sliding + b.sliding;
   }
-  for (int u = 0; u < team; ++u) {
-    const auto& a = wp[static_cast<std::size_t>(u)];
-    stats_.wall_contacts += a.contacts;
-    stats_.sliding += a.sliding;
-    sum += a.force_sum;
-  }
-  stats_.contact_force_sum = sum;
 }
+
+namespace {
+
+/// Touching pairs of the particle pass on their way through the kernel: found by a
+/// branch-free filter, evaluated kWidth at a time (results as columns: structure of
+/// arrays), then applied in pair order.
+template <int Dim, int B>
+struct PairBatch {
+  static constexpr int RD = kRotDim<Dim>;
+  std::uint32_t e[B], i[B], j[B];  // touching pairs (i, j: filled by evaluate)
+  std::uint32_t gone[B];           // pairs no longer touching: history cleared
+  alignas(64) double force[Dim][B];
+  alignas(64) double moment_i[RD][B];
+  alignas(64) double moment_j[RD][B];
+  alignas(64) double shear[Dim][B];
+  alignas(64) double rolling[RD][B];
+  alignas(64) double normal_force[B];
+  bool sliding[B];
+};
+
+template <class T>
+[[gnu::always_inline]] inline void store(double* p, const T& v) {
+  std::memcpy(p, &v, sizeof(T));
+}
+
+/// Evaluates batch entries [k, k + lanes<T>) in the lanes of T.
+template <class T, int Dim, bool Rolling, bool Damping, int B>
+[[gnu::always_inline]] inline void evaluate_lanes(PairBatch<Dim, B>& b, int k, const ParticleStore<Dim>& P,
+                                                  const std::uint32_t* pi, const std::uint32_t* pj,
+                                                  const ContactHistory<Dim>* hist, const ContactParams& law,
+                                                  double dt) {
+  constexpr int RD = kRotDim<Dim>;
+  kernel::Pair<T, Dim> q;
+  for (int l = 0; l < simd::lanes<T>; ++l) {
+    b.i[k + l] = pi[b.e[k + l]];
+    b.j[k + l] = pj[b.e[k + l]];
+  }
+  auto gather = [&](auto value) { return simd::make<T>([&](int l) { return value(k + l); }); };
+  for (int c = 0; c < Dim; ++c) {
+    q.xi.c[c] = gather([&](int m) { return P.position[b.i[m]][c]; });
+    q.xj.c[c] = gather([&](int m) { return P.position[b.j[m]][c]; });
+    q.vi.c[c] = gather([&](int m) { return P.velocity[b.i[m]][c]; });
+    q.vj.c[c] = gather([&](int m) { return P.velocity[b.j[m]][c]; });
+    q.shear.c[c] = gather([&](int m) { return hist[b.e[m]].shear_force[c]; });
+  }
+  for (int c = 0; c < RD; ++c) {
+    q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
+    q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
+    if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return hist[b.e[m]].rolling_moment[c]; });
+  }
+  q.Ri = gather([&](int m) { return P.radius[b.i[m]]; });
+  q.Rj = gather([&](int m) { return P.radius[b.j[m]]; });
+  if constexpr (Damping) {
+    q.mi = gather([&](int m) { return P.mass[b.i[m]]; });
+    q.mj = gather([&](int m) { return P.mass[b.j[m]]; });
+  }
+  kernel::evaluate<T, Dim, Rolling, Damping>(q, law, dt);
+  for (int c = 0; c < Dim; ++c) {
+    store(&b.force[c][k], q.force.c[c]);
+    store(&b.shear[c][k], q.shear.c[c]);
+  }
+  for (int c = 0; c < RD; ++c) {
+    store(&b.moment_i[c][k], q.moment_i.c[c]);
+    store(&b.moment_j[c][k], q.moment_j.c[c]);
+    if constexpr (Rolling) store(&b.rolling[c][k], q.rolling.c[c]);
+  }
+  store(&b.normal_force[k], q.normal_force);
+  for (int l = 0; l < simd::lanes<T>; ++l) b.sliding[k + l] = simd::test(q.sliding, l);
+}
+
+}  // namespace
 
 template <int Dim>
 template <bool Rolling, bool Damping>
-void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st) {
+void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo,
+                                       PassStats& st) {
+  constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
+  static_assert(B % W == 0);
   const ContactParams law = settings_.particle;
   const V* x = P.position.data();
   const V* v = P.velocity.data();
   const R* w = P.omega.data();
   const double* rad = P.radius.data();
-  const double* mass = P.mass.data();
   V* F = P.force.data();
   R* M = P.moment.data();
   V* HF = halo ? halo->force.data() : nullptr;
   R* HM = halo ? halo->moment.data() : nullptr;
   std::size_t lo = ~std::size_t{0}, hi = 0;
-  const std::uint32_t* start = pair_start_.data();
+  const std::uint32_t* pi = pair_i_.data();
   const std::uint32_t* pj = pair_j_.data();
   ContactHistory<Dim>* hist = pair_hist_.data();
   double* fn_out = pair_fn_.data();
   PassStats s;
-  for (std::size_t i = rows.first; i < rows.last; ++i) {
-    const std::uint32_t e_end = start[i + 1];
-    std::uint32_t e = start[i];
-    if (e == e_end) continue;
-    const V xi = x[i];
-    const double Ri = rad[i];
-    for (; e < e_end; ++e) {
-      const std::uint32_t j = pj[e];
-      const V d = x[j] - xi;
-      const double rsum = Ri + rad[j];
-      const double dist2 = norm2(d);
-      if (dist2 >= rsum * rsum || dist2 == 0.0) {
-        hist[e] = ContactHistory<Dim>{};
-        fn_out[e] = 0.0;
-        continue;
-      }
-      const double Rj = rad[j];
-      const double dist = std::sqrt(dist2);
-      const V nrm = d / dist;
-      const double overlap = rsum - dist;
-      const V ri = (Ri - 0.5 * overlap) * nrm;   // centre of i -> contact point
-      const V rj = -((Rj - 0.5 * overlap) * nrm);  // centre of j -> contact point
-      ContactKinematics<Dim> k;
-      k.normal = nrm;
-      k.overlap = overlap;
-      k.rel_velocity = (v[j] + cross(w[j], rj)) - (v[i] + cross(w[i], ri));
-      k.rel_omega = w[j] - w[i];
-      if constexpr (Rolling) k.rbar = Ri * Rj / rsum;
-      if constexpr (Damping) k.mass_eff = mass[i] * mass[j] / (mass[i] + mass[j]);
-      const ContactForce<Dim> f = evaluate_contact_as<Dim, Rolling, Damping>(law, k, hist[e], dt);
-      F[i] += f.force;
-      M[i] += cross(ri, f.force) + f.rolling_moment;
-      const R mj = cross(rj, -f.force) - f.rolling_moment;
+  PairBatch<Dim, B> b;
+
+  // The batch: pairs that stopped touching cleared; touching ones evaluated, then applied in
+  // pair order (forces, moments, history, statistics): every sum in the scalar pass's order.
+  auto flush = [&](int count, int gone) {
+    for (int k = 0; k < gone; ++k) {
+      hist[b.gone[k]] = ContactHistory<Dim>{};
+      fn_out[b.gone[k]] = 0.0;
+    }
+    int k = 0;
+    for (; k + W <= count; k += W) evaluate_lanes<simd::wide, Dim, Rolling, Damping>(b, k, P, pi, pj, hist, law, dt);
+    for (; k < count; ++k) evaluate_lanes<double, Dim, Rolling, Damping>(b, k, P, pi, pj, hist, law, dt);
+    for (k = 0; k < count; ++k) {
+      const std::uint32_t i = b.i[k], j = b.j[k], e = b.e[k];
+      V f;
+      R mi, mj;
+      for (int c = 0; c < Dim; ++c) f[c] = b.force[c][k];
+      for (int c = 0; c < RD; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
+      F[i] += f;
+      M[i] += mi;
       if (!HF || (j >= rows.first && j < rows.last)) {
-        F[j] -= f.force;
+        F[j] -= f;
         M[j] += mj;
       } else {
-        HF[j] -= f.force;
+        HF[j] -= f;
         HM[j] += mj;
         lo = std::min<std::size_t>(lo, j);
         hi = std::max<std::size_t>(hi, j);
       }
-      fn_out[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
+      ContactHistory<Dim>& h = hist[e];
+      for (int c = 0; c < Dim; ++c) h.shear_force[c] = b.shear[c][k];
+      if constexpr (Rolling)
+        for (int c = 0; c < RD; ++c) h.rolling_moment[c] = b.rolling[c][k];
+      const double fn = b.normal_force[k];
+      fn_out[e] = fn > 0.0 ? fn : 1e-300;
       ++s.contacts;
-      s.sliding += f.sliding ? 1 : 0;
-      s.force_sum += norm(f.force);
+      s.sliding += b.sliding[k] ? 1 : 0;
+    }
+  };
+
+  // Filter, branch-free: a touching pair goes to the batch, one that touched on the last
+  // pass but no longer does to the gone list. (A history is non-zero only while the
+  // normal force stored with it is: the rebuild carries both.)
+  int count = 0, gone = 0;
+  const std::uint32_t e_end = pair_start_[rows.last];
+  for (std::uint32_t e = pair_start_[rows.first]; e < e_end; ++e) {
+    const std::uint32_t i = pi[e], j = pj[e];
+    const V d = x[j] - x[i];
+    const double rsum = rad[i] + rad[j];
+    const double dist2 = norm2(d);
+    const bool touching = !(dist2 >= rsum * rsum) & (dist2 != 0.0);
+    // What the kernel gathers next: in cache by the time the batch is evaluated.
+    __builtin_prefetch(&v[j]);
+    __builtin_prefetch(&w[j]);
+    __builtin_prefetch(&hist[e + 8]);
+    b.e[count] = e;
+    b.gone[gone] = e;
+    count += touching ? 1 : 0;
+    gone += !touching & (fn_out[e] != 0.0) ? 1 : 0;
+    if (count == B || gone == B) {
+      flush(count, gone);
+      count = gone = 0;
     }
   }
-  (void)mass;
+  flush(count, gone);
   if (halo) {
     halo->lo = lo;
     halo->hi = hi;
@@ -609,7 +720,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       wall_point_[e] = x + ri;
       ++s.contacts;
       s.sliding += f.sliding ? 1 : 0;
-      s.force_sum += norm(f.force);
       // Loads on the wall: split among the pieces that share the feature.
       const double share = 1.0 / c.shares;
       auto add_load = [&](PieceId piece) {

@@ -60,7 +60,8 @@ class ContactSystem {
   /// result depends on the count only: reruns with the same count are bit-identical.
   void set_threads(int threads) { threads_ = threads; }
   int threads() const { return threads_; }
-  const ContactStats& stats() const { return stats_; }
+  /// The last pass's counts (contact_force_sum computed on first use after a pass).
+  const ContactStats& stats() const;
   const ContactSettings& settings() const { return settings_; }
   ContactSettings& settings() { return settings_; }
   double skin() const { return settings_.skin; }
@@ -107,7 +108,6 @@ class ContactSystem {
   /// What one thread of a force pass counted.
   struct PassStats {
     std::size_t contacts = 0, sliding = 0;
-    double force_sum = 0.0;
   };
   /// One thread's share of the particle pass: its rows, forces on its own slots written
   /// directly, on other slots into its buffer (halo, combined afterwards in thread order).
@@ -125,7 +125,8 @@ class ContactSystem {
                  PassStats& st);
 
   ContactSettings settings_;
-  ContactStats stats_;
+  mutable ContactStats stats_;
+  mutable bool force_sum_stale_ = false;
   CellGrid<Dim> grid_;
   bool stale_ = true;
   int threads_ = 0;
@@ -135,7 +136,9 @@ class ContactSystem {
   std::vector<std::uint32_t> pair_j_;
   std::vector<ContactHistory<Dim>> pair_hist_;
   std::vector<double> pair_fn_;             // normal force of the last pass, 0: not touching
+                                            // (non-zero wherever the history is)
   std::vector<ParticleId> pair_jid_;        // partner identities, for the history transfer
+  std::vector<std::uint32_t> pair_i_;       // owner slot of each pair (the pass runs flat)
 
   // Particle-wall candidates, CSR by particle slot, rows sorted by piece id.
   std::vector<std::uint32_t> wall_start_;

@@ -1,0 +1,114 @@
+// Threads: a run depends on the thread count only (bit-identical reruns), and 1 and 2
+// threads agree to roundoff. The packing is large enough for the passes to split
+// (kParallelMin slots) and sees many rebuilds, hence spatial sorts.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "core/parallel.hpp"
+#include "engine/simulation.hpp"
+#include "lab/generate.hpp"
+
+namespace flexdem {
+namespace {
+
+struct Run {
+  std::vector<ParticleId> id;
+  std::vector<double> state;  // positions, velocities and spins by identity
+  double side = 0.0;
+  std::size_t rebuilds = 0, contacts = 0;
+  double force_sum = 0.0;
+};
+
+/// A cloud squeezed between approaching platens inside a box, with rolling resistance and
+/// local damping, so that every pass (pairs, walls, integrator, broad phase) has work.
+template <int Dim>
+Run squeeze(int threads, std::size_t steps) {
+  SimulationSettings<Dim> s;
+  s.contact.particle = ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3, .rolling_friction = 0.31};
+  s.contact.wall = {ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3}};
+  s.motion.local_damping = 0.3;
+  s.threads = threads;
+  Simulation<Dim> sim(s);
+  const std::size_t n = kParallelMin + 200;
+  const double side = Dim == 2 ? 1.9 : 0.47;
+  Region<Dim> box;
+  for (int d = 0; d < Dim; ++d) box.hi[d] = side;
+  const auto cloud = generate_cloud(box, GenerateSpec{.count = n, .rmin = 0.01, .ratio = 2.0, .seed = 5});
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g(0.0, 0.5);
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    sim.particles().add(i, cloud[i].centre, cloud[i].radius, 2650.0);
+    for (int d = 0; d < Dim; ++d) sim.particles().velocity[i][d] = g(rng);
+  }
+  for (int d = 0; d < Dim; ++d) {
+    Plane<Dim> a, b;
+    a.normal[d] = 1.0;
+    b.normal[d] = -1.0;
+    b.point[d] = side;
+    if (d == Dim - 1) {
+      a.velocity[d] = 0.2;
+      b.velocity[d] = -0.2;
+    }
+    sim.walls().add_plane(a);
+    sim.walls().add_plane(b);
+  }
+  sim.run(steps);
+  Run r;
+  const auto& p = sim.particles();
+  r.side = side;
+  r.id = p.id;
+  r.state.assign(p.size() * (2 * Dim + kRotDim<Dim>), 0.0);
+  const std::size_t stride = 2 * Dim + kRotDim<Dim>;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    double* out = &r.state[p.id[i] * stride];
+    for (int d = 0; d < Dim; ++d) out[d] = p.position[i][d], out[Dim + d] = p.velocity[i][d];
+    for (int d = 0; d < kRotDim<Dim>; ++d) out[2 * Dim + d] = p.omega[i][d];
+  }
+  r.rebuilds = sim.contacts().stats().rebuilds;
+  r.contacts = sim.contacts().stats().particle_contacts + sim.contacts().stats().wall_contacts;
+  r.force_sum = sim.contacts().stats().contact_force_sum;
+  return r;
+}
+
+template <int Dim>
+void two_threads_rerun_bit_identical() {
+  const Run a = squeeze<Dim>(2, 150), b = squeeze<Dim>(2, 150);
+  ASSERT_GT(a.rebuilds, 3u) << a.contacts;
+  ASSERT_GT(a.contacts, 400u);
+  ASSERT_EQ(a.state.size(), b.state.size());
+  EXPECT_EQ(a.id, b.id);  // the same slot order (spatial sorting)
+  EXPECT_EQ(std::memcmp(a.state.data(), b.state.data(), a.state.size() * sizeof(double)), 0);
+  EXPECT_EQ(std::memcmp(&a.force_sum, &b.force_sum, sizeof(double)), 0);
+}
+TEST(Threads, TwoThreadsRerunBitIdentical2D) { two_threads_rerun_bit_identical<2>(); }
+TEST(Threads, TwoThreadsRerunBitIdentical3D) { two_threads_rerun_bit_identical<3>(); }
+
+template <int Dim>
+void one_and_two_threads_agree() {
+  const Run a = squeeze<Dim>(1, 150), b = squeeze<Dim>(2, 150);
+  ASSERT_EQ(a.state.size(), b.state.size());
+  EXPECT_EQ(a.rebuilds, b.rebuilds);
+  EXPECT_EQ(a.contacts, b.contacts);
+  const std::size_t stride = 2 * Dim + kRotDim<Dim>;
+  double dx = 0.0, dv = 0.0, vmax = 0.0;
+  for (std::size_t k = 0; k < a.state.size(); ++k) {
+    const std::size_t c = k % stride;
+    if (c < static_cast<std::size_t>(Dim)) {
+      dx = std::max(dx, std::abs(a.state[k] - b.state[k]));
+    } else if (c < static_cast<std::size_t>(2 * Dim)) {
+      dv = std::max(dv, std::abs(a.state[k] - b.state[k]));
+      vmax = std::max(vmax, std::abs(a.state[k]));
+    }
+  }
+  EXPECT_LT(dx, 1e-9 * a.side) << "dv " << dv << " vmax " << vmax;
+  EXPECT_LT(dv, 1e-9 * vmax);
+  EXPECT_NEAR(a.force_sum, b.force_sum, 1e-9 * a.force_sum);
+}
+TEST(Threads, OneAndTwoThreadsAgreeToRoundoff2D) { one_and_two_threads_agree<2>(); }
+TEST(Threads, OneAndTwoThreadsAgreeToRoundoff3D) { one_and_two_threads_agree<3>(); }
+
+}  // namespace
+}  // namespace flexdem
