@@ -68,6 +68,7 @@ struct Result {
   double cpu_rate = 0.0;         // particle-steps per CPU second of the process (best repeat)
   double seconds = 0.0;
   std::uint64_t rebuilds = 0;    // during the timed steps
+  double rebuild_share = -1.0;   // of the timed wall time spent rebuilding (engines that measure it)
   double contacts_per_particle = 0.0;
   double candidates_per_particle = 0.0;
   double sliding = 0.0;          // fraction of the contacts at the Coulomb limit (last step)
@@ -85,6 +86,8 @@ Result run_case(const Options& opt, const std::vector<PackingRow<Dim>>& rows, st
     sim.run(opt.warmup);
     const Profile before = sim.profile();
     const std::uint64_t rebuilds0 = sim.contacts().stats().rebuilds;
+    double rebuild_s0 = 0.0;
+    if constexpr (requires { sim.contacts().stats().rebuild_seconds; }) rebuild_s0 = sim.contacts().stats().rebuild_seconds;
     const double c0 = cpu_seconds();
     const auto t0 = std::chrono::steady_clock::now();
     sim.run(steps);
@@ -96,6 +99,8 @@ Result run_case(const Options& opt, const std::vector<PackingRow<Dim>>& rows, st
       best.rate = rate;
       best.seconds = sec;
       best.rebuilds = sim.contacts().stats().rebuilds - rebuilds0;
+      if constexpr (requires { sim.contacts().stats().rebuild_seconds; })
+        best.rebuild_share = (sim.contacts().stats().rebuild_seconds - rebuild_s0) / sec;
       const double n = static_cast<double>(rows.size());
       best.contacts_per_particle = 2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n;
       best.candidates_per_particle = 2.0 * static_cast<double>(sim.contacts().candidate_pairs()) / n;
@@ -168,7 +173,7 @@ void run_dim(const Options& opt) {
              opt.repeat);
   fmt::print("{:<9} {:>3} {:>12} {:>7} {:>8} {:>11} {:>6} {:>6} {:>6}   {:>6} {:>6} {:>6} {:>6}  {}\n", "law", "thr",
              "p-steps/s", "x 1thr", "x linear", "cpu-rate", "c/p", "cand/p", "slide", "detect", "forces", "integ",
-             "walls", "rebuilds");
+             "walls", "rebuilds (share)");
   std::vector<std::vector<Result>> res(opt.laws.size());
   for (std::size_t l = 0; l < opt.laws.size(); ++l)
     for (std::size_t t = 0; t < opt.threads.size(); ++t) {
@@ -177,10 +182,11 @@ void run_dim(const Options& opt) {
       const double vs1 = r.rate / res[l][0].rate;
       const double vslin = r.rate / res[0][t].rate;
       fmt::print("{:<9} {:>3} {:>12.4g} {:>7.2f} {:>8.2f} {:>11.4g} {:>6.2f} {:>6.2f} {:>6.2f}   {:>5.1f}% {:>5.1f}% "
-                 "{:>5.1f}% {:>5.1f}%  {}   (check {:.15g})\n",
+                 "{:>5.1f}% {:>5.1f}%  {} ({})   (check {:.15g})\n",
                  opt.laws[l], opt.threads[t], r.rate, vs1, vslin, r.cpu_rate, r.contacts_per_particle,
                  r.candidates_per_particle, r.sliding,
-                 100 * r.share[0], 100 * r.share[1], 100 * r.share[3], 100 * r.share[4], r.rebuilds, r.check);
+                 100 * r.share[0], 100 * r.share[1], 100 * r.share[3], 100 * r.share[4], r.rebuilds,
+                 r.rebuild_share < 0 ? std::string("-") : fmt::format("{:.1f}%", 100 * r.rebuild_share), r.check);
       std::fflush(stdout);
     }
 }

@@ -3,6 +3,7 @@
 //   NeighbourBuild  the broad phase on the dense packing: cell grid, pair list, wall lists and the
 //                   history transfer (update() after request_rebuild(); refresh() adds the sort)
 //   ParticlePass    compute_forces() on the dense packing without walls (items: particles)
+//   Integrate       advance_particles() on the dense packing (items: particles)
 //   WallPass*       compute_forces() for a layer of separated particles each touching a plane,
 //                   a segment chain (2D) or a triangle mesh (3D) (items: particles)
 //
@@ -80,6 +81,20 @@ template <int Dim, bool Rolling>
 void ParticlePass(benchmark::State& state) {
   auto sim = dense<Dim>(Rolling ? "rrlinear" : "linear", static_cast<int>(state.range(0)), false);
   forces(state, *sim);
+}
+
+/// advance_particles on the dense packing (forces of one pass; the positions drift a little).
+template <int Dim>
+void Integrate(benchmark::State& state) {
+  auto sim = dense<Dim>("rrlinear", static_cast<int>(state.range(0)), true);
+  auto& p = sim->particles();
+  sim->contacts().compute_forces(p, sim->walls(), StepContext{.dt = sim->dt()});
+  IntegratorSettings<Dim> motion = sim->settings().motion;
+  for (auto _ : state) {
+    advance_particles(p, motion, sim->dt(), static_cast<int>(state.range(0)));
+    benchmark::DoNotOptimize(p.position.data());
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(p.size()));
 }
 
 /// `count` particles (r = 1) on a square / line lattice of spacing 2.5 r, each overlapping
@@ -165,6 +180,8 @@ void register_all() {
     reg("ParticlePass/3D/rrlinear", ParticlePass<3, true>, {t}, kMillisecond);
     reg("ParticlePass/2D/linear", ParticlePass<2, false>, {t}, kMillisecond);
     reg("ParticlePass/2D/rrlinear", ParticlePass<2, true>, {t}, kMillisecond);
+    reg("Integrate/3D", Integrate<3>, {t}, kMicrosecond);
+    reg("Integrate/2D", Integrate<2>, {t}, kMicrosecond);
     reg("WallPass/3D/plane", WallPassPlane<3>, {t}, kMicrosecond);
     reg("WallPass/2D/plane", WallPassPlane<2>, {t}, kMicrosecond);
     reg("WallPass/3D/triangle", WallPassMesh<3>, {t}, kMicrosecond);

@@ -323,6 +323,9 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   counting_csr(n, near, wall_start_, wall_piece_);
   sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
   const std::size_t nw = wall_piece_.size();
+  wall_row_list_.clear();
+  for (std::size_t k = 0; k < n; ++k)
+    if (wall_start_[k + 1] > wall_start_[k]) wall_row_list_.push_back(static_cast<std::uint32_t>(k));
   wall_hist_.assign(nw, ContactHistory<Dim>{});
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
@@ -622,14 +625,82 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     int shares;  // pieces the owned contact is split among
   };
   std::vector<Candidate> cand;
-  PassStats s = st;  // the serial pass continues the particle pass's running sum
-  for (std::size_t i = rows.first; i < rows.last; ++i) {
+  PassStats s = st;
+  // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
+  // among p and the pieces that merged into it).
+  auto apply = [&](std::size_t i, std::uint32_t e, const V& x, double r, double distance, const V& nrm,
+                   const V& vwall, const ContactParams& law, double share, auto&& more_loads) {
+    const double overlap = r - distance;
+    const V ri = (r - 0.5 * overlap) * nrm;
+    ContactKinematics<Dim> k;
+    k.normal = nrm;
+    k.overlap = overlap;
+    k.rel_velocity = vwall - (P.velocity[i] + cross(P.omega[i], ri));
+    k.rel_omega = -P.omega[i];
+    k.rbar = r;
+    k.mass_eff = P.mass[i];
+    const ContactForce<Dim> f = evaluate_contact(law, k, wall_hist_[e], dt);
+    P.force[i] += f.force;
+    P.moment[i] += cross(ri, f.force) + f.rolling_moment;
+    wall_fn_[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
+    wall_point_[e] = x + ri;
+    ++s.contacts;
+    s.sliding += f.sliding ? 1 : 0;
+    auto add_load = [&](PieceId piece) {
+      PieceLoad<Dim>& L = loads ? loads[piece] : W.load(piece);
+      L.force -= share * f.force;
+      L.normal_force += share * f.normal_force;
+      L.kn_sum += share * law.kn;
+      L.contacts += share;
+    };
+    add_load(wall_piece_[e]);
+    more_loads(add_load);
+  };
+  auto no_more = [](auto&&) {};
+  auto clear = [&](std::uint32_t e) {
+    wall_hist_[e] = ContactHistory<Dim>{};
+    wall_fn_[e] = 0.0;
+  };
+
+  const auto first = std::lower_bound(wall_row_list_.begin(), wall_row_list_.end(), rows.first);
+  const auto last = std::lower_bound(first, wall_row_list_.end(), rows.last);
+  for (auto it = first; it != last; ++it) {
+    const std::size_t i = *it;
     const std::uint32_t b = wall_start_[i], e_end = wall_start_[i + 1];
-    if (b == e_end) continue;
     const double r = P.radius[i];
     const V x = P.position[i];
+    bool meshed = false;
+    for (std::uint32_t e = b; e < e_end && !meshed; ++e) {
+      const PieceKind kind = W.piece(wall_piece_[e]).kind;
+      meshed = kind == PieceKind::Segment || kind == PieceKind::Triangle;
+    }
+    if (!meshed) {
+      // Planes and cylinders only: face contacts, nothing shared.
+      for (std::uint32_t e = b; e < e_end; ++e) {
+        const PieceId p = wall_piece_[e];
+        const Piece<Dim>& pc = W.piece(p);
+        const ContactParams& law = settings_.wall[pc.material];
+        if (pc.kind == PieceKind::Plane) {
+          const Plane<Dim>& pl = W.plane_of(p);
+          const auto pd = plane_distance(pl, x);  // signed: a centre behind the plane is pushed back out
+          if (!(pd.inside && pd.distance < r)) {
+            clear(e);
+            continue;
+          }
+          apply(i, e, x, r, pd.distance, -pl.normal, pl.velocity, law, 1.0, no_more);
+        } else {
+          const Cylinder& cyl = W.cylinder_of(p);
+          const auto cd = cylinder_distance(cyl, x);  // signed, like a plane
+          if (!(cd.distance < r)) {
+            clear(e);
+            continue;
+          }
+          apply(i, e, x, r, cd.distance, cd.outward, cyl.radial_velocity * cd.outward, law, 1.0, no_more);
+        }
+      }
+      continue;
+    }
     cand.clear();
-    bool meshed_touch = false;  // a touching segment/triangle candidate: features may be shared
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       Candidate c{e, {}, 0.0, false, -1, 1};
@@ -649,34 +720,30 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.cp = closest_on_piece(W, p, x);
         c.distance = std::sqrt(c.cp.distance2);
         c.touching = c.distance < r && c.distance > 1e-12 * r;
-        meshed_touch = meshed_touch || c.touching;
       }
       cand.push_back(c);
     }
     // Shared edges and vertices: a face contact on a piece that holds the
     // feature wins; otherwise the feature's contact counts once, its load split.
-    // (Planes and cylinders report face contacts only: nothing to share without a mesh.)
-    if (meshed_touch) {
-      auto holds = [&](const Candidate& c, const Feature& f) {
-        const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
-        const bool meshed = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
-        return meshed && piece_has_feature(pc.nodes, Dim, f);
-      };
-      for (Candidate& ca : cand) {
-        if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
-        for (const Candidate& co : cand)
-          if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
-      }
-      for (std::size_t a = 0; a < cand.size(); ++a) {
-        Candidate& ca = cand[a];
-        if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
-        for (std::size_t o = 0; o < a; ++o) {
-          Candidate& co = cand[o];
-          if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
-            ca.owner = static_cast<int>(o);
-            ++co.shares;
-            break;
-          }
+    auto holds = [&](const Candidate& c, const Feature& f) {
+      const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
+      const bool on_mesh = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
+      return on_mesh && piece_has_feature(pc.nodes, Dim, f);
+    };
+    for (Candidate& ca : cand) {
+      if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
+      for (const Candidate& co : cand)
+        if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
+    }
+    for (std::size_t a = 0; a < cand.size(); ++a) {
+      Candidate& ca = cand[a];
+      if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
+      for (std::size_t o = 0; o < a; ++o) {
+        Candidate& co = cand[o];
+        if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
+          ca.owner = static_cast<int>(o);
+          ++co.shares;
+          break;
         }
       }
     }
@@ -684,13 +751,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       Candidate& c = cand[a];
       const std::uint32_t e = c.entry;
       if (!c.touching || c.owner != -1) {
-        wall_hist_[e] = ContactHistory<Dim>{};
-        wall_fn_[e] = 0.0;
+        clear(e);
         continue;
       }
       const PieceId p = wall_piece_[e];
       const Piece<Dim>& pc = W.piece(p);
-      const ContactParams& law = settings_.wall[pc.material];
       V nrm;
       V vwall;
       if (pc.kind == PieceKind::Plane) {
@@ -704,34 +769,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         vwall = V{};
         for (int k = 0; k < Dim; ++k) vwall += c.cp.weights[k] * W.node_velocity(pc.nodes[k]);
       }
-      const double overlap = r - c.distance;
-      const V ri = (r - 0.5 * overlap) * nrm;
-      ContactKinematics<Dim> k;
-      k.normal = nrm;
-      k.overlap = overlap;
-      k.rel_velocity = vwall - (P.velocity[i] + cross(P.omega[i], ri));
-      k.rel_omega = -P.omega[i];
-      k.rbar = r;
-      k.mass_eff = P.mass[i];
-      const ContactForce<Dim> f = evaluate_contact(law, k, wall_hist_[e], dt);
-      P.force[i] += f.force;
-      P.moment[i] += cross(ri, f.force) + f.rolling_moment;
-      wall_fn_[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
-      wall_point_[e] = x + ri;
-      ++s.contacts;
-      s.sliding += f.sliding ? 1 : 0;
-      // Loads on the wall: split among the pieces that share the feature.
-      const double share = 1.0 / c.shares;
-      auto add_load = [&](PieceId piece) {
-        PieceLoad<Dim>& L = loads ? loads[piece] : W.load(piece);
-        L.force -= share * f.force;
-        L.normal_force += share * f.normal_force;
-        L.kn_sum += share * law.kn;
-        L.contacts += share;
-      };
-      add_load(p);
-      for (std::size_t o = 0; o < cand.size(); ++o)
-        if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
+      apply(i, e, x, r, c.distance, nrm, vwall, settings_.wall[pc.material], 1.0 / c.shares, [&](auto& add_load) {
+        for (std::size_t o = 0; o < cand.size(); ++o)
+          if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
+      });
     }
   }
   st = s;

@@ -146,6 +146,7 @@ class ContactSystem {
   std::vector<ContactHistory<Dim>> wall_hist_;
   std::vector<double> wall_fn_;
   std::vector<V> wall_point_;
+  std::vector<std::uint32_t> wall_row_list_;  // slots with candidates, ascending
 
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;

@@ -4,12 +4,11 @@
 // of the scalar formula, so a lane's result is bit-identical to the scalar one; only
 // throughput changes. `double` is the one-lane case of the same code.
 //
-// Lanes: two vectors side by side (Twin): 4 with SSE2 (every x86-64), 8 with AVX (the
-// `native` preset); 1 without vector extensions.
+// Lanes: 2 with SSE2 (every x86-64), 4 with AVX (the `native` preset); 1 without vector
+// extensions.
 #include <cmath>
 #include <cstddef>
 #include <cstring>
-#include <type_traits>
 #include <utility>
 
 #if (defined(__GNUC__) || defined(__clang__)) && defined(__SSE2__)
@@ -42,40 +41,9 @@ using pack = double;
 #endif
 }
 
-/// Two independent values of P side by side: twice the lanes, and two dependency chains
-/// for the processor to overlap (divides and square roots have long latencies).
-template <class P>
-struct Twin {
-  P a, b;
-  Twin& operator+=(const Twin& y) { a += y.a, b += y.b; return *this; }
-  Twin& operator-=(const Twin& y) { a -= y.a, b -= y.b; return *this; }
-  Twin operator-() const { return {-a, -b}; }
-  friend Twin operator+(const Twin& x, const Twin& y) { return {x.a + y.a, x.b + y.b}; }
-  friend Twin operator-(const Twin& x, const Twin& y) { return {x.a - y.a, x.b - y.b}; }
-  friend Twin operator*(const Twin& x, const Twin& y) { return {x.a * y.a, x.b * y.b}; }
-  friend Twin operator/(const Twin& x, const Twin& y) { return {x.a / y.a, x.b / y.b}; }
-  friend Twin operator+(const Twin& x, double s) { return {x.a + s, x.b + s}; }
-  friend Twin operator-(const Twin& x, double s) { return {x.a - s, x.b - s}; }
-  friend Twin operator*(const Twin& x, double s) { return {x.a * s, x.b * s}; }
-  friend Twin operator*(double s, const Twin& x) { return {s * x.a, s * x.b}; }
-  friend Twin operator-(double s, const Twin& x) { return {s - x.a, s - x.b}; }
-  friend auto operator>(const Twin& x, const Twin& y) { return Twin<decltype(x.a > y.a)>{x.a > y.a, x.b > y.b}; }
-  friend auto operator==(const Twin& x, const Twin& y) { return Twin<decltype(x.a == y.a)>{x.a == y.a, x.b == y.b}; }
-};
-template <class P>
-[[gnu::always_inline]] inline Twin<P> sqrt(const Twin<P>& x) { return {sqrt(x.a), sqrt(x.b)}; }
-
-/// The kernel's lane type: kWidth contacts at once.
-#if FLEXDEM_SIMD
-using wide = Twin<pack>;
-#else
-using wide = double;
-#endif
-
-template <class T>
-struct is_twin : std::false_type {};
-template <class P>
-struct is_twin<Twin<P>> : std::true_type {};
+/// The kernel's lane type: kWidth contacts at once. (Two vectors side by side, for two
+/// dependency chains, measured slower: more spills than the overlap gains.)
+using wide = pack;
 
 /// Lanes per value of type T (1 for double).
 template <class T>
@@ -85,10 +53,7 @@ inline constexpr int kWidth = lanes<wide>;
 /// x in every lane.
 template <class T>
 [[gnu::always_inline]] inline T splat(double x) {
-  if constexpr (is_twin<T>::value) {
-    using P = decltype(T{}.a);
-    return {splat<P>(x), splat<P>(x)};
-  } else if constexpr (lanes<T> == 1) {
+  if constexpr (lanes<T> == 1) {
     return x;
   } else {
     T v;
@@ -100,10 +65,7 @@ template <class T>
 /// Lane k of v (v itself for double).
 template <class T>
 [[gnu::always_inline]] inline double lane(const T& v, int k) {
-  if constexpr (is_twin<T>::value) {
-    constexpr int h = lanes<decltype(v.a)>;
-    return k < h ? lane(v.a, k) : lane(v.b, k - h);
-  } else if constexpr (lanes<T> == 1) {
+  if constexpr (lanes<T> == 1) {
     (void)k;
     return v;
   } else {
@@ -119,28 +81,18 @@ template <class T, class F, std::size_t... K>
 }
 template <class T, class F>
 [[gnu::always_inline]] inline T make(F&& f) {
-  if constexpr (is_twin<T>::value) {
-    using P = decltype(T{}.a);
-    constexpr int h = lanes<P>;
-    return {make<P>(f), make<P>([&](int k) { return f(k + h); })};
-  } else {
-    return make_lanes<T>(f, std::make_index_sequence<static_cast<std::size_t>(lanes<T>)>{});
-  }
+  return make_lanes<T>(f, std::make_index_sequence<static_cast<std::size_t>(lanes<T>)>{});
 }
 
 /// Per-lane m ? a : b (m: a comparison of two T).
 template <class M, class T>
 [[gnu::always_inline]] inline T select(const M& m, const T& a, const T& b) {
-  if constexpr (is_twin<T>::value) return {select(m.a, a.a, b.a), select(m.b, a.b, b.b)};
-  else return m ? a : b;
+  return m ? a : b;
 }
 /// Whether lane k of a comparison is true.
 template <class M>
 [[gnu::always_inline]] inline bool test(const M& m, int k) {
-  if constexpr (is_twin<M>::value) {
-    constexpr int h = static_cast<int>(sizeof(m.a) / sizeof(double));
-    return k < h ? test(m.a, k) : test(m.b, k - h);
-  } else if constexpr (sizeof(M) == sizeof(bool)) {
+  if constexpr (sizeof(M) == sizeof(bool)) {
     (void)k;
     return m;
   } else {
@@ -150,9 +102,7 @@ template <class M>
 /// Whether any lane of a comparison is true.
 template <class M>
 [[gnu::always_inline]] inline bool any(const M& m) {
-  if constexpr (is_twin<M>::value) {
-    return any(m.a) | any(m.b);
-  } else if constexpr (sizeof(M) == sizeof(bool)) {
+  if constexpr (sizeof(M) == sizeof(bool)) {
     return m;
   } else {
     bool out = false;

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/parallel.hpp"
+#include "core/simd.hpp"
 
 namespace flexdem {
 
@@ -29,8 +30,15 @@ void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, doub
   Rot<Dim>* rot = p.rotation.data();
   for (std::size_t i = r.first; i < r.last; ++i) {
     if (fixed[i]) continue;
+#if FLEXDEM_SIMD
+    // Both reciprocals in one (two-lane) division.
+    typedef double two __attribute__((vector_size(16)));
+    const two inv = two{1.0, 1.0} / two{mass[i], inertia[i]};
+    const double inv_m = inv[0], inv_i = inv[1];
+#else
     const double inv_m = 1.0 / mass[i];
     const double inv_i = 1.0 / inertia[i];
+#endif
     for (int d = 0; d < Dim; ++d) {
       const double f = force[i][d] + mass[i] * g[d];
       vel[i][d] += damped(f, vel[i][d], alpha) * inv_m * dt;
