@@ -57,10 +57,15 @@ class CellGrid {
   /// Calls f(i, j) once for every unordered pair of slots in the same or adjacent cells.
   template <class F>
   void for_each_candidate_pair(F&& f) const {
+    for_each_candidate_pair(0, cell_count(), f);
+  }
+  /// The pairs whose first cell (in the order of the stencil) is in [first, last): blocks
+  /// of cells split the pairs without overlap.
+  template <class F>
+  void for_each_candidate_pair(std::size_t first, std::size_t last, F&& f) const {
     const auto offsets = half_stencil();
     std::array<int, Dim> c{};
-    const std::size_t total = cell_start_.size() - 1;
-    for (std::size_t cell = 0; cell < total; ++cell) {
+    for (std::size_t cell = first; cell < last; ++cell) {
       const auto [b0, e0] = range(cell);
       if (b0 == e0) continue;
       unlinear(cell, c);

@@ -225,45 +225,79 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
 
   // The old row of each slot: where refresh() moved it from, checked by identity; a slot
   // whose particle came from elsewhere (slots exchanged by hand) is looked up by identity.
-  std::vector<std::pair<ParticleId, std::uint32_t>> old_by_id;
   const std::size_t old_rows = old_row_id.size();
-  auto old_row = [&](std::size_t k) -> std::size_t {
-    const ParticleId id = particles.id[k];
-    const std::size_t guess = moved_from.size() == n ? moved_from[k] : k;
-    if (guess < old_rows && old_row_id[guess] == id) return guess;
-    if (old_by_id.empty() && old_rows > 0) {
-      old_by_id.reserve(old_rows);
-      for (std::size_t s = 0; s < old_rows; ++s) old_by_id.push_back({old_row_id[s], static_cast<std::uint32_t>(s)});
-      std::sort(old_by_id.begin(), old_by_id.end());
+  std::vector<std::uint32_t> old_of(n, static_cast<std::uint32_t>(old_rows));
+  if (!from_restored && old_rows > 0) {
+    std::vector<std::pair<ParticleId, std::uint32_t>> old_by_id;
+    for (std::size_t k = 0; k < n; ++k) {
+      const ParticleId id = particles.id[k];
+      const std::size_t guess = moved_from.size() == n ? moved_from[k] : k;
+      if (guess < old_rows && old_row_id[guess] == id) {
+        old_of[k] = static_cast<std::uint32_t>(guess);
+        continue;
+      }
+      if (old_by_id.empty()) {
+        old_by_id.reserve(old_rows);
+        for (std::size_t s = 0; s < old_rows; ++s) old_by_id.push_back({old_row_id[s], static_cast<std::uint32_t>(s)});
+        std::sort(old_by_id.begin(), old_by_id.end());
+      }
+      const auto it = std::lower_bound(old_by_id.begin(), old_by_id.end(), std::pair<ParticleId, std::uint32_t>{id, 0});
+      if (it != old_by_id.end() && it->first == id) old_of[k] = it->second;
     }
-    const auto it = std::lower_bound(old_by_id.begin(), old_by_id.end(), std::pair<ParticleId, std::uint32_t>{id, 0});
-    return it != old_by_id.end() && it->first == id ? it->second : old_rows;
-  };
+  }
 
-  // Particle pairs within r_i + r_j + skin, owned by the lower id, rows sorted by partner id.
+  // Particle pairs within r_i + r_j + skin, owned by the lower id, rows sorted by partner id
+  // (so the lists do not depend on the thread count).
   if (!grid_built)
     grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs;
-  pairs.reserve(n * (Dim == 2 ? 4 : 8));
-  grid_.for_each_candidate_pair([&](std::uint32_t i, std::uint32_t j) {
-    const double reach = particles.radius[i] + particles.radius[j] + skin;
-    if (norm2(particles.position[j] - particles.position[i]) >= reach * reach) return;
-    if (particles.id[j] < particles.id[i]) std::swap(i, j);
-    pairs.push_back({i, j});
-  });
-  counting_csr(n, pairs, pair_start_, pair_j_);
-  sort_rows(pair_start_, pair_j_, [&](std::uint32_t j) { return particles.id[j]; });
-  const std::size_t np = pair_j_.size();
+  const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
+  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> found(static_cast<std::size_t>(nt));
+  const std::size_t cells = grid_.cell_count();
+  FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
+  {
+    const int t = thread_index(), m = team_size();
+    const SlotRange mine = block(t, cells, m);
+    auto& pairs = found[static_cast<std::size_t>(t)];
+    pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
+    grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j) {
+      const double reach = particles.radius[i] + particles.radius[j] + skin;
+      if (norm2(particles.position[j] - particles.position[i]) >= reach * reach) return;
+      if (particles.id[j] < particles.id[i]) std::swap(i, j);
+      pairs.push_back({i, j});
+    });
+  }
+  pair_start_.assign(n + 1, 0);
+  for (const auto& pairs : found)
+    for (const auto& pr : pairs) ++pair_start_[pr.first + 1];
+  for (std::size_t r = 0; r < n; ++r) pair_start_[r + 1] += pair_start_[r];
+  const std::size_t np = pair_start_[n];
+  pair_j_.resize(np);
+  {
+    std::vector<std::uint32_t> fill(pair_start_.begin(), pair_start_.end() - 1);
+    for (const auto& pairs : found)
+      for (const auto& pr : pairs) pair_j_[fill[pr.first]++] = pr.second;
+  }
+  found.clear();
   pair_hist_.assign(np, ContactHistory<Dim>{});
   pair_fn_.assign(np, 0.0);  // with the history: the last pass's normal force (see particle_rows)
   pair_jid_.resize(np);
   pair_i_.resize(np);
-  for (std::size_t e = 0; e < np; ++e) pair_jid_[e] = particles.id[pair_j_[e]];
-  for (std::size_t k = 0; k < n; ++k)
-    for (std::uint32_t e = pair_start_[k]; e < pair_start_[k + 1]; ++e) pair_i_[e] = static_cast<std::uint32_t>(k);
+  // Per row: sorted by partner id, then the history of the old row (a merge: both sorted).
+  FLEXDEM_OMP(parallel for schedule(static) num_threads(nt) if (nt > 1))
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) continue;
+    for (std::uint32_t a = b + 1; a < e_end; ++a) {
+      const std::uint32_t v = pair_j_[a];
+      const ParticleId kv = particles.id[v];
+      std::uint32_t c = a;
+      for (; c > b && particles.id[pair_j_[c - 1]] > kv; --c) pair_j_[c] = pair_j_[c - 1];
+      pair_j_[c] = v;
+    }
+    for (std::uint32_t e = b; e < e_end; ++e) {
+      pair_jid_[e] = particles.id[pair_j_[e]];
+      pair_i_[e] = static_cast<std::uint32_t>(k);
+    }
     if (from_restored) {
       for (std::uint32_t e = b; e < e_end; ++e)
         if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) {
@@ -272,9 +306,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         }
       continue;
     }
-    const std::size_t o = old_row(k);
+    const std::size_t o = old_of[k];
     if (o >= old_rows) continue;
-    // Both rows sorted by partner id: one merge.
     std::uint32_t q = old_pair_start[o];
     const std::uint32_t q_end = old_pair_start[o + 1];
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
@@ -337,7 +370,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         if (const auto* h = restored_walls.find({particles.id[k], wall_piece_[e]})) wall_hist_[e] = *h;
       continue;
     }
-    const std::size_t o = old_row(k);
+    const std::size_t o = old_of[k];
     if (o >= old_rows) continue;
     std::uint32_t q = old_wall_start[o];
     const std::uint32_t q_end = old_wall_start[o + 1];
@@ -358,6 +391,28 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
 
 template <int Dim>
 void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx) {
+  force_pass(particles, walls, ctx, false);
+}
+
+template <int Dim>
+void ContactSystem<Dim>::compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls,
+                                              const StepContext& ctx) {
+  force_pass(particles, walls, ctx, true);
+}
+
+namespace {
+template <int Dim>
+void clear_forces(ParticleStore<Dim>& p, SlotRange r) {
+  std::fill(p.force.begin() + static_cast<std::ptrdiff_t>(r.first), p.force.begin() + static_cast<std::ptrdiff_t>(r.last),
+            Vec<Dim>{});
+  std::fill(p.moment.begin() + static_cast<std::ptrdiff_t>(r.first),
+            p.moment.begin() + static_cast<std::ptrdiff_t>(r.last), Rot<Dim>{});
+}
+}  // namespace
+
+template <int Dim>
+void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
+                                    bool clear) {
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds;
   stats_ = ContactStats{};
@@ -367,6 +422,10 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
   walls.clear_loads();
 
   const std::size_t n = particles.size();
+  if (pair_start_.size() != n + 1 || wall_start_.size() != n + 1) {  // no lists for these particles yet
+    if (clear) clear_forces(particles, SlotRange{0, n});
+    return;
+  }
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   auto pair_rows = [&](SlotRange rows, Halo* halo, PassStats& st) {
@@ -382,6 +441,7 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
   if (nt <= 1) {
     PassStats pp, wp;
+    if (clear) clear_forces(particles, SlotRange{0, n});
     pair_rows(SlotRange{0, n}, nullptr, pp);
     wall_rows(particles, walls, ctx.dt, SlotRange{0, n}, nullptr, wp);
     stats_.particle_contacts = pp.contacts;
@@ -407,6 +467,8 @@ void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim
     const int t = thread_index(), m = team_size();
     if (t == 0) team = m;
     const SlotRange own = block(t, n, m);
+    // Other threads write my slots only through their halos: no barrier needed here.
+    if (clear) clear_forces(particles, own);
     pair_rows(own, &halo_[static_cast<std::size_t>(t)], pp[static_cast<std::size_t>(t)]);
     FLEXDEM_OMP(barrier)
     // Halo contributions to my slots, in thread order; the buffers are left zero.

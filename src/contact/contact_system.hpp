@@ -5,7 +5,17 @@
 // Lists are rebuilt only when the skin is used up: some particle moved more
 // than half the skin, or particle plus wall motion exceeds it, or the walls
 // changed topology. History is keyed by particle identity (and piece id), so
-// it survives rebuilds and reordering of the particle store.
+// it survives rebuilds and reordering of the particle store; refresh() sorts
+// the store into cell order at each rebuild (near in space, near in memory).
+//
+// Threads: the slots are split into equal contiguous blocks, one per thread.
+// A thread evaluates the pairs its rows own and the wall contacts of its rows;
+// forces on its own slots are added directly, on other slots into its halo
+// buffer, which the owner of those slots adds after a barrier, in thread order;
+// wall loads go to per-thread buffers summed in thread order. No atomics, and a
+// run depends on the thread count only (the lists themselves do not depend on it).
+// The pair pass evaluates its touching pairs simd::kWidth at a time
+// (pair_kernel.hpp), every lane bit-identical to the scalar law.
 #include <cstdint>
 #include <vector>
 
@@ -54,6 +64,9 @@ class ContactSystem {
   /// Forces and moments of all touching contacts added to the particles,
   /// and the per-piece loads of the walls (cleared first).
   void compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
+  /// The same, the particles' forces and moments set to zero first (ParticleStore::clear_forces,
+  /// done by each thread for its own slots).
+  void compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
 
   void request_rebuild() { stale_ = true; }
   /// Threads of the force passes and the displacement check (0: the OpenMP default). The
@@ -118,6 +131,7 @@ class ContactSystem {
   };
 
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
+  void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
   void sort_slots(ParticleStore<Dim>& particles);
   template <bool Rolling, bool Damping>
   void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st);

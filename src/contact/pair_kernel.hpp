@@ -3,7 +3,7 @@
 // one (T = double): the kinematics of ContactSystem's particle pass and the law of
 // evaluate_contact_as (contact_law.hpp), written out per component with the same IEEE
 // operations in the same order, so that every lane is bit-identical to those.
-// Keep the two in step: tests/contact/contact_law_test.cpp checks the law against it.
+// Keep the two in step: tests/contact/pair_kernel_test.cpp checks the kernel against them.
 #include "contact/contact_law.hpp"
 #include "core/simd.hpp"
 #include "core/vec.hpp"

@@ -71,8 +71,7 @@ void Simulation<Dim>::step() {
   }
   {
     ScopedStage t(profile_, Stage::Forces);
-    particles_.clear_forces();
-    contacts_.compute_forces(particles_, walls_, ctx);  // F(t), per-piece loads
+    contacts_.compute_fresh_forces(particles_, walls_, ctx);  // F(t) from zero, per-piece loads
   }
   {
     ScopedStage t(profile_, Stage::Control);

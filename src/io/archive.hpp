@@ -53,10 +53,10 @@ class Archive {
     } else {
       static_assert(std::is_trivially_copyable_v<T>);
       if (mode_ == Mode::Save) {
-        buf_.append(reinterpret_cast<const char*>(v.data()), n * sizeof(T));
+        if (n > 0) buf_.append(reinterpret_cast<const char*>(v.data()), n * sizeof(T));
       } else {
         need(n * sizeof(T));
-        std::memcpy(v.data(), buf_.data() + pos_, n * sizeof(T));
+        if (n > 0) std::memcpy(v.data(), buf_.data() + pos_, n * sizeof(T));  // data() may be null when empty
         pos_ += n * sizeof(T);
       }
     }
