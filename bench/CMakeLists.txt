@@ -3,6 +3,9 @@
 #   micro_bench:  Google Benchmark timings of the neighbour build and the force passes.
 add_executable(engine_bench engine_bench.cpp)
 target_link_libraries(engine_bench PRIVATE flexdem_engine flexdem_warnings)
+#   peer_bench:   flexdem's side of bench/peers/run_peers.py (periodic dense packing, LAMMPS export).
+add_executable(peer_bench peer_bench.cpp)
+target_link_libraries(peer_bench PRIVATE flexdem_engine flexdem_warnings)
 
 find_package(benchmark QUIET)
 if(benchmark_FOUND)

@@ -102,6 +102,23 @@ void load(Simulation<Dim>& sim, const std::vector<PackingRow<Dim>>& rows) {
   sim.initialize();
 }
 
+/// Isotropic compression by geometric radius growth: every radius times `factor` in `steps`
+/// steps (mass and inertia follow, density kDensity), then `relax` steps.
+template <int Dim>
+void grow_radii(Simulation<Dim>& sim, double factor, std::uint64_t steps, std::uint64_t relax) {
+  const double growth = std::pow(factor, 1.0 / static_cast<double>(steps));
+  auto& p = sim.particles();
+  for (std::uint64_t k = 0; k < steps; ++k) {
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      p.radius[i] *= growth;
+      p.mass[i] = ParticleStore<Dim>::particle_mass(p.radius[i], kDensity);
+      p.inertia[i] = ParticleStore<Dim>::particle_inertia(p.mass[i], p.radius[i]);
+    }
+    sim.step();
+  }
+  sim.run(relax);
+}
+
 /// The cached packing (cache/dense{Dim}d_{count}.csv), built on first use.
 template <int Dim>
 std::vector<PackingRow<Dim>> packing(const fs::path& cache) {
@@ -125,19 +142,7 @@ std::vector<PackingRow<Dim>> packing(const fs::path& cache) {
   for (std::size_t i = 0; i < cloud.size(); ++i) sim.particles().add(i, cloud[i].centre, cloud[i].radius, kDensity);
   add_box_walls(sim.walls(), hi);
   sim.initialize();
-  // The exact final radii: the sampled radii / fraction.
-  const std::uint64_t grow_steps = 3000, relax_steps = 2000;
-  const double growth = std::pow(1.0 / fraction, 1.0 / static_cast<double>(grow_steps));
-  auto& p = sim.particles();
-  for (std::uint64_t k = 0; k < grow_steps; ++k) {
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      p.radius[i] *= growth;
-      p.mass[i] = ParticleStore<Dim>::particle_mass(p.radius[i], kDensity);
-      p.inertia[i] = ParticleStore<Dim>::particle_inertia(p.mass[i], p.radius[i]);
-    }
-    sim.step();
-  }
-  sim.run(relax_steps);
+  grow_radii(sim, 1.0 / fraction, 3000, 2000);  // the exact final radii: the sampled radii / fraction
   fmt::print("  done: {} contacts/particle, unbalanced force ratio {:.3g}\n",
              2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / static_cast<double>(n),
              sim.unbalanced_force_ratio());

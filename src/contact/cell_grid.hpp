@@ -1,10 +1,16 @@
 #pragma once
 // Sorted cell grid (counting sort of particle slots by cell) for the broad phase.
+//
+// Periodic dimensions (set_periodic): the grid spans the box [lo, hi) exactly there, with
+// at least 3 cells, and the stencil wraps around; a pair found through the seam carries
+// its image code (image_code below): j's image nearest i is x_j + image_shift(code).
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
 #include <span>
+#include <stdexcept>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -12,9 +18,25 @@
 
 namespace flexdem {
 
+/// Image codes: per dimension w in {-1, 0, 1} (j's image is x_j + w L), code = sum (w_d + 1) 3^d.
+template <int Dim>
+inline constexpr int kImageCodes = Dim == 2 ? 9 : 27;
+template <int Dim>
+inline constexpr int kNoImage = (kImageCodes<Dim> - 1) / 2;  // w = 0 in every dimension
+/// The code of the opposite image (the pair seen from j).
+template <int Dim>
+constexpr int opposite_image(int code) { return kImageCodes<Dim> - 1 - code; }
+
 template <int Dim>
 class CellGrid {
  public:
+  /// Periodic dimensions of the box [lo, hi) (positions are expected inside it there).
+  void set_periodic(const std::array<bool, Dim>& periodic, const Vec<Dim>& lo, const Vec<Dim>& hi) {
+    periodic_ = periodic;
+    box_lo_ = lo;
+    box_hi_ = hi;
+  }
+
   /// Bins all positions into cubic cells of at least `min_cell` [m]. The cell
   /// size grows when the bounding box would need more than `max_cells` cells
   /// (a particle far away must not blow up memory).
@@ -29,16 +51,27 @@ class CellGrid {
         lo[d] = std::min(lo[d], x[d]);
         hi[d] = std::max(hi[d], x[d]);
       }
-    cell_ = min_cell;
+    for (int d = 0; d < Dim; ++d)
+      if (periodic_[d]) lo[d] = box_lo_[d];
+    double cell = min_cell;
     for (;;) {
       std::size_t total = 1;
       for (int d = 0; d < Dim; ++d) {
-        dims_[d] = static_cast<int>(std::floor((hi[d] - lo[d]) / cell_)) + 1;
+        if (periodic_[d]) {  // whole cells that span the period exactly
+          dims_[d] = std::max(1, static_cast<int>(std::floor((box_hi_[d] - box_lo_[d]) / cell)));
+          cell_[d] = (box_hi_[d] - box_lo_[d]) / dims_[d];
+        } else {
+          dims_[d] = static_cast<int>(std::floor((hi[d] - lo[d]) / cell)) + 1;
+          cell_[d] = cell;
+        }
         total *= static_cast<std::size_t>(dims_[d]);
       }
       if (total <= std::max<std::size_t>(max_cells, 1)) break;
-      cell_ *= 1.5;
+      cell *= 1.5;
     }
+    for (int d = 0; d < Dim; ++d)
+      if (periodic_[d] && dims_[d] < 3)
+        throw std::invalid_argument("periodic box: a side must hold at least 3 cells of 2 rmax + skin");
     origin_ = lo;
     std::size_t total = 1;
     for (int d = 0; d < Dim; ++d) total *= static_cast<std::size_t>(dims_[d]);
@@ -54,7 +87,8 @@ class CellGrid {
     for (std::size_t i = 0; i < pos.size(); ++i) sorted_[fill[cell_of_[i]]++] = static_cast<std::uint32_t>(i);
   }
 
-  /// Calls f(i, j) once for every unordered pair of slots in the same or adjacent cells.
+  /// Calls f(i, j) (or f(i, j, image_code) if f takes it) once for every unordered pair of
+  /// slots in the same or adjacent cells (through the seam of periodic dimensions).
   template <class F>
   void for_each_candidate_pair(F&& f) const {
     for_each_candidate_pair(0, cell_count(), f);
@@ -69,19 +103,31 @@ class CellGrid {
       const auto [b0, e0] = range(cell);
       if (b0 == e0) continue;
       unlinear(cell, c);
+      auto visit = [&](std::uint32_t i, std::uint32_t j, int code) {
+        if constexpr (std::is_invocable_v<F&, std::uint32_t, std::uint32_t, int>) f(i, j, code);
+        else f(i, j);
+      };
       for (std::uint32_t a = b0; a < e0; ++a)
-        for (std::uint32_t b = a + 1; b < e0; ++b) f(sorted_[a], sorted_[b]);
+        for (std::uint32_t b = a + 1; b < e0; ++b) visit(sorted_[a], sorted_[b], kNoImage<Dim>);
       for (const auto& o : offsets) {
         std::array<int, Dim> nc;
         bool ok = true;
+        int code = 0, scale = 1;
         for (int d = 0; d < Dim; ++d) {
           nc[d] = c[d] + o[d];
+          int w = 0;
+          if (periodic_[d]) {
+            if (nc[d] < 0) nc[d] += dims_[d], w = -1;
+            else if (nc[d] >= dims_[d]) nc[d] -= dims_[d], w = 1;
+          }
           ok = ok && nc[d] >= 0 && nc[d] < dims_[d];
+          code += (w + 1) * scale;
+          scale *= 3;
         }
         if (!ok) continue;
         const auto [b1, e1] = range(linear(nc));
         for (std::uint32_t a = b0; a < e0; ++a)
-          for (std::uint32_t b = b1; b < e1; ++b) f(sorted_[a], sorted_[b]);
+          for (std::uint32_t b = b1; b < e1; ++b) visit(sorted_[a], sorted_[b], code);
       }
     }
   }
@@ -91,9 +137,9 @@ class CellGrid {
   void for_each_in_box(const Vec<Dim>& lo, const Vec<Dim>& hi, F&& f) const {
     std::array<int, Dim> a, b;
     for (int d = 0; d < Dim; ++d) {
-      a[d] = std::clamp(static_cast<int>(std::floor((lo[d] - origin_[d]) / cell_)), 0, dims_[d] - 1);
-      b[d] = std::clamp(static_cast<int>(std::floor((hi[d] - origin_[d]) / cell_)), 0, dims_[d] - 1);
-      if (hi[d] < origin_[d] || lo[d] > origin_[d] + dims_[d] * cell_) return;
+      a[d] = std::clamp(static_cast<int>(std::floor((lo[d] - origin_[d]) / cell_[d])), 0, dims_[d] - 1);
+      b[d] = std::clamp(static_cast<int>(std::floor((hi[d] - origin_[d]) / cell_[d])), 0, dims_[d] - 1);
+      if (hi[d] < origin_[d] || lo[d] > origin_[d] + dims_[d] * cell_[d]) return;
     }
     std::array<int, Dim> c = a;
     for (;;) {
@@ -118,14 +164,20 @@ class CellGrid {
     for (auto& k : sorted_) k = new_of_old[k];
   }
 
-  double cell_size() const { return cell_; }
+  /// Image shift of a code: what to add to x_j for the image nearest i.
+  Vec<Dim> image_shift(int code) const {
+    Vec<Dim> s;
+    for (int d = 0; d < Dim; ++d, code /= 3) s[d] = (code % 3 - 1) * (box_hi_[d] - box_lo_[d]);
+    return s;
+  }
+  double cell_size(int d = 0) const { return cell_[d]; }
   std::size_t cell_count() const { return cell_start_.empty() ? 0 : cell_start_.size() - 1; }
 
  private:
   std::array<int, Dim> coords(const Vec<Dim>& x) const {
     std::array<int, Dim> c;
     for (int d = 0; d < Dim; ++d)
-      c[d] = std::clamp(static_cast<int>((x[d] - origin_[d]) / cell_), 0, dims_[d] - 1);
+      c[d] = std::clamp(static_cast<int>((x[d] - origin_[d]) / cell_[d]), 0, dims_[d] - 1);
     return c;
   }
   std::size_t linear(const std::array<int, Dim>& c) const {
@@ -166,7 +218,9 @@ class CellGrid {
   }
 
   Vec<Dim> origin_;
-  double cell_ = 1.0;
+  std::array<double, Dim> cell_{};
+  std::array<bool, Dim> periodic_{};
+  Vec<Dim> box_lo_, box_hi_;
   std::array<int, Dim> dims_{};
   std::vector<std::uint32_t> cell_start_;
   std::vector<std::uint32_t> cell_of_;

@@ -93,6 +93,26 @@ const ContactStats& ContactSystem<Dim>::stats() const {
 }
 
 template <int Dim>
+std::array<double, Dim * Dim> ContactSystem<Dim>::particle_virial(const ParticleStore<Dim>& p) const {
+  std::array<double, Dim * Dim> w{};
+  if (pair_start_.size() != p.size() + 1) return w;
+  for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
+    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
+      if (pair_fn_[e] == 0.0) continue;  // not touching
+      V xj = p.position[pair_j_[e]];
+      if (!pair_img_.empty()) xj += image_shift_[pair_img_[e]];
+      const V d = xj - p.position[i];  // from i to j
+      const double dist = norm(d);
+      if (dist == 0.0) continue;
+      // The force on i: the stored shear force (in the contact plane) minus the normal force along n.
+      const V f = pair_hist_[e].shear_force - (pair_fn_[e] / dist) * d;
+      for (int a = 0; a < Dim; ++a)
+        for (int b = 0; b < Dim; ++b) w[static_cast<std::size_t>(a * Dim + b)] -= f[a] * d[b];
+    }
+  return w;
+}
+
+template <int Dim>
 bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
   if (stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size()) return true;
   // Displacement plus radius growth (radius expansion) since the lists were built.
@@ -123,6 +143,22 @@ template <int Dim>
 bool ContactSystem<Dim>::refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   if (!needs_rebuild(particles, walls)) return false;
   const auto t0 = std::chrono::steady_clock::now();
+  if (periodic_.any()) {
+    // Centres back into the box (history is by identity: the image code changes, not the pair).
+    for (int d = 0; d < Dim; ++d) {
+      if (!periodic_.periodic[d]) continue;
+      const double lo = periodic_.lo[d], hi = periodic_.hi[d], L = hi - lo;
+      for (std::size_t i = 0; i < particles.n_local; ++i) {
+        double& x = particles.position[i][d];
+        if (x >= lo && x < hi) continue;
+        const double k = std::floor((x - lo) / L);
+        x -= k * L;
+        if (x >= hi) x -= L;  // roundoff of a centre just below hi
+        if (x < lo) x = lo;
+        particles.reference[i][d] -= k * L;
+      }
+    }
+  }
   const bool sorted = settings_.spatial_sort && particles.n_local > 1;
   if (sorted) sort_slots(particles);
   rebuild(particles, walls, sorted);
@@ -251,31 +287,46 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   if (!grid_built)
     grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
-  std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> found(static_cast<std::size_t>(nt));
+  struct Found {
+    std::uint32_t i, j;
+    int image;  // of j, seen from i
+  };
+  std::vector<std::vector<Found>> found(static_cast<std::size_t>(nt));
   const std::size_t cells = grid_.cell_count();
+  const bool periodic = periodic_.any();
+  for (int c = 0; c < kImageCodes<Dim>; ++c) image_shift_[static_cast<std::size_t>(c)] = grid_.image_shift(c);
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
     const SlotRange mine = block(t, cells, m);
     auto& pairs = found[static_cast<std::size_t>(t)];
     pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
-    grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j) {
+    grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j, int image) {
       const double reach = particles.radius[i] + particles.radius[j] + skin;
-      if (norm2(particles.position[j] - particles.position[i]) >= reach * reach) return;
-      if (particles.id[j] < particles.id[i]) std::swap(i, j);
-      pairs.push_back({i, j});
+      const V xj = image == kNoImage<Dim> ? particles.position[j]
+                                          : particles.position[j] + image_shift_[static_cast<std::size_t>(image)];
+      if (norm2(xj - particles.position[i]) >= reach * reach) return;
+      if (particles.id[j] < particles.id[i]) {
+        std::swap(i, j);
+        image = opposite_image<Dim>(image);
+      }
+      pairs.push_back({i, j, image});
     });
   }
   pair_start_.assign(n + 1, 0);
   for (const auto& pairs : found)
-    for (const auto& pr : pairs) ++pair_start_[pr.first + 1];
+    for (const auto& pr : pairs) ++pair_start_[pr.i + 1];
   for (std::size_t r = 0; r < n; ++r) pair_start_[r + 1] += pair_start_[r];
   const std::size_t np = pair_start_[n];
   pair_j_.resize(np);
+  pair_img_.resize(periodic ? np : 0);
   {
     std::vector<std::uint32_t> fill(pair_start_.begin(), pair_start_.end() - 1);
     for (const auto& pairs : found)
-      for (const auto& pr : pairs) pair_j_[fill[pr.first]++] = pr.second;
+      for (const auto& pr : pairs) {
+        if (periodic) pair_img_[fill[pr.i]] = static_cast<std::uint8_t>(pr.image);
+        pair_j_[fill[pr.i]++] = pr.j;
+      }
   }
   found.clear();
   pair_hist_.assign(np, ContactHistory<Dim>{});
@@ -289,10 +340,15 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     if (b == e_end) continue;
     for (std::uint32_t a = b + 1; a < e_end; ++a) {
       const std::uint32_t v = pair_j_[a];
+      const std::uint8_t img = periodic ? pair_img_[a] : 0;
       const ParticleId kv = particles.id[v];
       std::uint32_t c = a;
-      for (; c > b && particles.id[pair_j_[c - 1]] > kv; --c) pair_j_[c] = pair_j_[c - 1];
+      for (; c > b && particles.id[pair_j_[c - 1]] > kv; --c) {
+        pair_j_[c] = pair_j_[c - 1];
+        if (periodic) pair_img_[c] = pair_img_[c - 1];
+      }
       pair_j_[c] = v;
+      if (periodic) pair_img_[c] = img;
     }
     for (std::uint32_t e = b; e < e_end; ++e) {
       pair_jid_[e] = particles.id[pair_j_[e]];
@@ -428,14 +484,19 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   }
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
+  const bool periodic = !pair_img_.empty();
   auto pair_rows = [&](SlotRange rows, Halo* halo, PassStats& st) {
-    if (rolling) {
-      if (damping) particle_rows<true, true>(particles, ctx.dt, rows, halo, st);
-      else particle_rows<true, false>(particles, ctx.dt, rows, halo, st);
-    } else {
-      if (damping) particle_rows<false, true>(particles, ctx.dt, rows, halo, st);
-      else particle_rows<false, false>(particles, ctx.dt, rows, halo, st);
-    }
+    auto with = [&]<bool Periodic>() {
+      if (rolling) {
+        if (damping) particle_rows<true, true, Periodic>(particles, ctx.dt, rows, halo, st);
+        else particle_rows<true, false, Periodic>(particles, ctx.dt, rows, halo, st);
+      } else {
+        if (damping) particle_rows<false, true, Periodic>(particles, ctx.dt, rows, halo, st);
+        else particle_rows<false, false, Periodic>(particles, ctx.dt, rows, halo, st);
+      }
+    };
+    if (periodic) with.template operator()<true>();
+    else with.template operator()<false>();
   };
 
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
@@ -536,9 +597,10 @@ template <class T>
 }
 
 /// Evaluates batch entries [k, k + lanes<T>) in the lanes of T.
-template <class T, int Dim, bool Rolling, bool Damping, int B>
+template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 [[gnu::always_inline]] inline void evaluate_lanes(PairBatch<Dim, B>& b, int k, const ParticleStore<Dim>& P,
                                                   const std::uint32_t* pi, const std::uint32_t* pj,
+                                                  const std::uint8_t* img, const Vec<Dim>* shift,
                                                   const ContactHistory<Dim>* hist, const ContactParams& law,
                                                   double dt) {
   constexpr int RD = kRotDim<Dim>;
@@ -550,7 +612,10 @@ template <class T, int Dim, bool Rolling, bool Damping, int B>
   auto gather = [&](auto value) { return simd::make<T>([&](int l) { return value(k + l); }); };
   for (int c = 0; c < Dim; ++c) {
     q.xi.c[c] = gather([&](int m) { return P.position[b.i[m]][c]; });
-    q.xj.c[c] = gather([&](int m) { return P.position[b.j[m]][c]; });
+    if constexpr (Periodic)  // the partner's image nearest i (a zero shift inside the box)
+      q.xj.c[c] = gather([&](int m) { return P.position[b.j[m]][c] + shift[img[b.e[m]]][c]; });
+    else
+      q.xj.c[c] = gather([&](int m) { return P.position[b.j[m]][c]; });
     q.vi.c[c] = gather([&](int m) { return P.velocity[b.i[m]][c]; });
     q.vj.c[c] = gather([&](int m) { return P.velocity[b.j[m]][c]; });
     q.shear.c[c] = gather([&](int m) { return hist[b.e[m]].shear_force[c]; });
@@ -583,7 +648,7 @@ template <class T, int Dim, bool Rolling, bool Damping, int B>
 }  // namespace
 
 template <int Dim>
-template <bool Rolling, bool Damping>
+template <bool Rolling, bool Damping, bool Periodic>
 void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo,
                                        PassStats& st) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
@@ -600,6 +665,8 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   std::size_t lo = ~std::size_t{0}, hi = 0;
   const std::uint32_t* pi = pair_i_.data();
   const std::uint32_t* pj = pair_j_.data();
+  const std::uint8_t* img = pair_img_.data();
+  const V* shift = image_shift_.data();
   ContactHistory<Dim>* hist = pair_hist_.data();
   double* fn_out = pair_fn_.data();
   PassStats s;
@@ -613,8 +680,10 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       fn_out[b.gone[k]] = 0.0;
     }
     int k = 0;
-    for (; k + W <= count; k += W) evaluate_lanes<simd::wide, Dim, Rolling, Damping>(b, k, P, pi, pj, hist, law, dt);
-    for (; k < count; ++k) evaluate_lanes<double, Dim, Rolling, Damping>(b, k, P, pi, pj, hist, law, dt);
+    for (; k + W <= count; k += W)
+      evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, hist, law, dt);
+    for (; k < count; ++k)
+      evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, hist, law, dt);
     for (k = 0; k < count; ++k) {
       const std::uint32_t i = b.i[k], j = b.j[k], e = b.e[k];
       V f;
@@ -650,7 +719,9 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   const std::uint32_t e_end = pair_start_[rows.last];
   for (std::uint32_t e = pair_start_[rows.first]; e < e_end; ++e) {
     const std::uint32_t i = pi[e], j = pj[e];
-    const V d = x[j] - x[i];
+    V xj = x[j];
+    if constexpr (Periodic) xj += shift[img[e]];
+    const V d = xj - x[i];
     const double rsum = rad[i] + rad[j];
     const double dist2 = norm2(d);
     const bool touching = !(dist2 >= rsum * rsum) & (dist2 != 0.0);

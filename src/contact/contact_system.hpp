@@ -16,6 +16,7 @@
 // run depends on the thread count only (the lists themselves do not depend on it).
 // The pair pass evaluates its touching pairs simd::kWidth at a time
 // (pair_kernel.hpp), every lane bit-identical to the scalar law.
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -28,6 +29,22 @@
 #include "particles/particle_store.hpp"
 
 namespace flexdem {
+
+/// Periodic dimensions of the domain [lo, hi) (none by default). A pair across the seam is
+/// listed once, with the image of the partner nearest the owner (a shift by the period,
+/// fixed at each rebuild: minimum image resolved in the broad phase); its history is kept
+/// by identity like any other. refresh() wraps the local centres back into [lo, hi) at
+/// each rebuild (`reference` moves with them, so displacements stay continuous).
+template <int Dim>
+struct PeriodicBox {
+  std::array<bool, Dim> periodic{};  // per dimension
+  Vec<Dim> lo, hi;                   // [m]
+  bool any() const {
+    for (bool p : periodic)
+      if (p) return true;
+    return false;
+  }
+};
 
 struct ContactSettings {
   double skin = 0.0;                  // [m] Verlet skin; 0: derived (0.2 rmin... set by the engine)
@@ -69,6 +86,18 @@ class ContactSystem {
   void compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
 
   void request_rebuild() { stale_ = true; }
+  /// Periodic dimensions from now on (the lists are rebuilt on the next update).
+  void set_periodic(const PeriodicBox<Dim>& box) {
+    periodic_ = box;
+    grid_.set_periodic(box.periodic, box.lo, box.hi);
+    stale_ = true;
+  }
+  const PeriodicBox<Dim>& periodic() const { return periodic_; }
+  /// Contact part of the stress times the volume, sum over touching particle pairs of
+  /// f_ij (x) (x_i - x_j) (f_ij: the force on i; through the seam with the partner's image),
+  /// row-major Dim x Dim [N m]. The mean stress (compression positive) is trace / (Dim V).
+  /// Forces of the last pass, branch vectors from the current positions.
+  std::array<double, Dim * Dim> particle_virial(const ParticleStore<Dim>& p) const;
   /// Threads of the force passes and the displacement check (0: the OpenMP default). The
   /// result depends on the count only: reruns with the same count are bit-identical.
   void set_threads(int threads) { threads_ = threads; }
@@ -133,7 +162,7 @@ class ContactSystem {
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
   void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
   void sort_slots(ParticleStore<Dim>& particles);
-  template <bool Rolling, bool Damping>
+  template <bool Rolling, bool Damping, bool Periodic>
   void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st);
   void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
                  PassStats& st);
@@ -153,6 +182,9 @@ class ContactSystem {
                                             // (non-zero wherever the history is)
   std::vector<ParticleId> pair_jid_;        // partner identities, for the history transfer
   std::vector<std::uint32_t> pair_i_;       // owner slot of each pair (the pass runs flat)
+  std::vector<std::uint8_t> pair_img_;      // periodic only: image code of the partner (CellGrid)
+  PeriodicBox<Dim> periodic_;
+  std::array<V, kImageCodes<Dim>> image_shift_{};  // [m] per image code
 
   // Particle-wall candidates, CSR by particle slot, rows sorted by piece id.
   std::vector<std::uint32_t> wall_start_;

@@ -29,6 +29,7 @@ StableStep stable_step(const ParticleStore<Dim>& p, const ContactSettings& c) {
 template <int Dim>
 Simulation<Dim>::Simulation(SimulationSettings<Dim> s) : settings_(std::move(s)), contacts_(settings_.contact) {
   contacts_.set_threads(settings_.threads);
+  if (settings_.periodic.any()) contacts_.set_periodic(settings_.periodic);
 }
 
 template <int Dim>

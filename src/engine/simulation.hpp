@@ -21,6 +21,7 @@ struct SimulationSettings {
   double dt_safety = 0.3;           // (0, 1]
   int threads = 0;                  // OpenMP threads of the step (0: the OpenMP default). Results
                                     // depend on the count only: reruns with it are bit-identical
+  PeriodicBox<Dim> periodic;        // periodic dimensions of the domain (none by default)
 };
 
 /// Time-step limits of a particle set under the given contact laws [s].

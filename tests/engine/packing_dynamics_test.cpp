@@ -4,24 +4,14 @@
 #include <cstring>
 #include <random>
 
+#include "gas.hpp"
 #include "engine/simulation.hpp"
 #include "lab/generate.hpp"
 
 namespace flexdem {
 namespace {
 
-template <int Dim>
-void fill(Simulation<Dim>& sim, std::size_t n, double side, std::uint64_t seed) {
-  Region<Dim> box;
-  for (int d = 0; d < Dim; ++d) box.hi[d] = side;
-  const auto cloud = generate_cloud(box, GenerateSpec{.count = n, .rmin = 0.01, .ratio = 2.0, .seed = seed});
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> g(0.0, 0.5);
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    sim.particles().add(i, cloud[i].centre, cloud[i].radius, 2650.0);
-    for (int d = 0; d < Dim; ++d) sim.particles().velocity[i][d] = g(rng);
-  }
-}
+using test::fill_gas;
 
 /// Soft contacts (kn = 1e4 N/m) so that a few thousand steps see many collisions.
 template <int Dim>
@@ -38,7 +28,7 @@ void momentum_is_conserved_without_walls() {
   s.motion.local_damping = 0.0;
   s.contact.particle.rolling_friction = 0.31;
   Simulation<Dim> sim(s);
-  fill(sim, 600, Dim == 2 ? 1.2 : 0.35, 7);
+  fill_gas(sim, 600, Dim == 2 ? 1.2 : 0.35, 7);
   const Vec<Dim> p0 = sim.momentum();
   double scale = 0.0;
   for (std::size_t i = 0; i < sim.particles().size(); ++i)
@@ -61,7 +51,7 @@ std::vector<Vec<Dim>> squeeze(std::uint64_t seed) {
   s.contact.particle.rolling_friction = 0.31;
   Simulation<Dim> sim(s);
   const double side = Dim == 2 ? 1.2 : 0.35;
-  fill(sim, 500, side, seed);
+  fill_gas(sim, 500, side, seed);
   Plane<Dim> bottom, top;
   bottom.normal[Dim - 1] = 1.0;
   top.normal[Dim - 1] = -1.0;
