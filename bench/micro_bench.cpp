@@ -6,6 +6,10 @@
 //   Integrate       advance_particles() on the dense packing (items: particles)
 //   WallPass*       compute_forces() for a layer of separated particles each touching a plane,
 //                   a segment chain (2D) or a triangle mesh (3D) (items: particles)
+//   BoundaryUpdate  one step of a flexible boundary at N_l = 20 (the paper presets' geometry): the
+//                   servo of every piece from its loads, node velocities, walls.advance(), the
+//                   vertex reset / protruding-node check (2D chain, WRA and WSA at N_p = 30);
+//                   loads fixed at 0.1% above sigma3 on every piece (items: steps)
 //
 //   micro_bench [--cache=DIR] [google benchmark flags, e.g. --benchmark_filter=Wall --benchmark_repetitions=5]
 //
@@ -22,6 +26,8 @@
 #include <vector>
 
 #include "bench_common.hpp"
+#include "boundary/flexible_chain.hpp"
+#include "boundary/flexible_mesh.hpp"
 
 using namespace flexdem;
 using namespace flexdem::bench;
@@ -159,6 +165,60 @@ void WallPassMesh(benchmark::State& state) {
   forces(state, *sim);
 }
 
+/// The paper presets' geometry: 2D 50 mm x 100 mm (disks d50 0.63 mm), 3D 50 m x 100 m
+/// (spheres d50 2 m, the x1000 scale); platens at the bottom and the top, the boundary at the
+/// sides; particle-wall kn 1.2e7, sigma3 200 kPa, alpha_r 0.8.
+template <int Dim>
+void BoundaryUpdate(benchmark::State& state) {
+  const bool wsa = state.range(0) != 0;
+  const double width = Dim == 2 ? 0.05 : 50.0, height = 2.0 * width;
+  Walls<Dim> w;
+  Plane<Dim> bottom, top;
+  bottom.normal[Dim - 1] = 1.0;
+  top.normal[Dim - 1] = -1.0;
+  top.point[Dim - 1] = height;
+  const PlatenIds<Dim> platens{.bottom = w.add_plane(bottom), .top = w.add_plane(top)};
+  const ServoSettings servo{.target_pa = 2e5, .relaxation = 0.8, .d50 = Dim == 2 ? 6.3e-4 : 2.0, .kn_wall = 1.2e7};
+  std::unique_ptr<LateralBoundary<Dim>> b;
+  if constexpr (Dim == 2)
+    b = std::make_unique<FlexibleChain>(
+        FlexibleChain::build(w, FlexibleChainSpec{.segments = 20, .x_left = -0.5 * width, .x_right = 0.5 * width},
+                             platens, servo));
+  else
+    b = std::make_unique<FlexibleMesh>(FlexibleMesh::build(
+        w, FlexibleMeshSpec{.layers = 20, .nodes_per_ring = 30, .radius_m = 0.5 * width,
+                            .servo = wsa ? MeshServo::Triangle : MeshServo::Ring},
+        platens, servo));
+  // Loads: 0.1% above sigma3 on every lateral piece, three contacts each.
+  auto set_loads = [&] {
+    for (PieceId p = 0; p < w.piece_count(); ++p) {
+      const Piece<Dim>& pc = w.piece(p);
+      if (pc.kind == PieceKind::Plane || !pc.active) continue;
+      double area = 0.0;
+      const Vec<Dim> a = w.node_position(pc.nodes[0]), c = w.node_position(pc.nodes[1]);
+      if constexpr (Dim == 2) area = norm(c - a);
+      else area = 0.5 * norm(cross(c - a, w.node_position(pc.nodes[2]) - a));
+      PieceLoad<Dim>& L = w.load(p);
+      L.normal_force = 1.001 * 2e5 * area;
+      L.kn_sum = 3 * 1.2e7;
+      L.contacts = 3;
+    }
+  };
+  const ParticleStore<Dim> none;
+  const double dt = Dim == 2 ? 4.8e-7 : 1e-3;
+  std::uint64_t k = 0;
+  for (auto _ : state) {
+    set_loads();
+    const StepContext ctx{.dt = dt, .index = k++};
+    b->control(w, none, ctx);
+    w.advance(dt);
+    b->after_move(w, ctx);
+    benchmark::DoNotOptimize(w.node_positions().data());
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["pieces"] = static_cast<double>(w.piece_count() - 2);
+}
+
 }  // namespace
 
 /// Names without commas (CSV output): Part/2D|3D/variant/threads:N.
@@ -187,6 +247,10 @@ void register_all() {
     reg("WallPass/3D/triangle", WallPassMesh<3>, {t}, kMicrosecond);
     reg("WallPass/2D/segment", WallPassMesh<2>, {t}, kMicrosecond);
   }
+  // Serial (the boundary update runs on one thread): N_l = 20.
+  benchmark::RegisterBenchmark("BoundaryUpdate/2D/chain", BoundaryUpdate<2>)->Arg(0)->ArgName("wsa")->Unit(benchmark::kMicrosecond);
+  benchmark::RegisterBenchmark("BoundaryUpdate/3D/wra", BoundaryUpdate<3>)->Arg(0)->ArgName("wsa")->Unit(benchmark::kMicrosecond);
+  benchmark::RegisterBenchmark("BoundaryUpdate/3D/wsa", BoundaryUpdate<3>)->Arg(1)->ArgName("wsa")->Unit(benchmark::kMicrosecond);
 }
 
 int main(int argc, char** argv) {

@@ -6,8 +6,14 @@
 //       DIR/packing{D}d.data (LAMMPS atom_style sphere data file, ids = flexdem ids + 1)
 //   peer_bench run --dim 2|3 --dir DIR [--steps 10000] [--warmup 100] [--threads T]
 //       one line of key=value: rate (particle-steps/s of the timed steps, wall clock),
-//       seconds, mean_stress [Pa] (contact virial after the timed steps, compression
+//       seconds, cpu_share (CPU time of the process / (wall time x threads): below 1 when the
+//       machine is shared), mean_stress [Pa] (contact virial after the timed steps, compression
 //       positive, as LAMMPS's `compute pressure NULL virial`), coordination, rebuilds
+//   peer_bench scale --dim 3 --dir DIR --tiles A,B,C [--steps N] [--warmup N] [--threads T]
+//       the packing repeated A x B x C times in a periodic box of A x B x C sides (the same
+//       local structure at every size: what changes is only the memory traffic), timed like
+//       `run`; also ns per particle-step and the peak resident memory per particle
+//       (getrusage ru_maxrss of the whole process, packing loading included)
 //
 // The work is the peers' (see bench/README.md, *Peers*): radii uniform in [rmin, 2 rmin],
 // rmin 2/3 m, density 2650, linear springs kn 1.2e8, kt 1e8 N/m with tangential history and
@@ -17,7 +23,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <array>
 #include <cstdlib>
+#include <sys/resource.h>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -42,7 +51,14 @@ struct Options {
   std::uint64_t seed = 2025;
   std::uint64_t steps = 10000, warmup = 100;
   int threads = 1;
+  std::array<int, 3> tiles{1, 1, 1};
 };
+
+double cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 template <int Dim>
 fs::path file(const Options& o, std::string_view ext) {
@@ -126,15 +142,33 @@ int run(const Options& o) {
     fmt::print(stderr, "no packing in {} (run `peer_bench build` first)\n", o.dir.string());
     return 2;
   }
-  const auto rows = read_packing<Dim>(file<Dim>(o, "csv"));
-  Simulation<Dim> sim(peer_settings<Dim>(side, o.threads));
+  const auto tile = read_packing<Dim>(file<Dim>(o, "csv"));
+  // The packing repeated tiles[d] times along d (periodic: the copies fit seamlessly).
+  std::vector<PackingRow<Dim>> rows;
+  std::array<int, 3> t = o.tiles;
+  if constexpr (Dim == 2) t[2] = 1;
+  rows.reserve(tile.size() * static_cast<std::size_t>(t[0] * t[1] * t[2]));
+  for (int a = 0; a < t[0]; ++a)
+    for (int b = 0; b < t[1]; ++b)
+      for (int c = 0; c < t[2]; ++c)
+        for (const auto& r : tile) {
+          PackingRow<Dim> q = r;
+          const int k[3] = {a, b, c};
+          for (int d = 0; d < Dim; ++d) q.x[d] += k[d] * side;
+          rows.push_back(q);
+        }
+  SimulationSettings<Dim> settings = peer_settings<Dim>(side, o.threads);
+  for (int d = 0; d < Dim; ++d) settings.periodic.hi[d] = t[static_cast<std::size_t>(d)] * side;
+  Simulation<Dim> sim(settings);
   for (std::size_t i = 0; i < rows.size(); ++i) sim.particles().add(i, rows[i].x, rows[i].r, kDensity);
   sim.initialize();
   sim.run(o.warmup);
   const std::uint64_t rebuilds0 = sim.contacts().stats().rebuilds;
+  const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   sim.run(o.steps);
   const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double cpu = cpu_seconds() - c0;
   const std::uint64_t rebuilds = sim.contacts().stats().rebuilds - rebuilds0;
   // The forces at the final positions (LAMMPS's thermo output at the last step).
   const StepContext ctx{.dt = sim.dt(), .index = sim.step_index(), .time = sim.time()};
@@ -144,12 +178,17 @@ int run(const Options& o) {
   double trace = 0.0, volume = 1.0;
   for (int d = 0; d < Dim; ++d) {
     trace += w[static_cast<std::size_t>(d * Dim + d)];
-    volume *= side;
+    volume *= settings.periodic.hi[d];
   }
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const double peak_bytes = 1024.0 * static_cast<double>(usage.ru_maxrss);
   const double n = static_cast<double>(rows.size());
-  fmt::print("rate={:.6g} seconds={:.6g} mean_stress={:.9g} coordination={:.4f} rebuilds={} particles={} steps={}\n",
-             n * static_cast<double>(o.steps) / sec, sec, trace / (Dim * volume),
-             2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n, rebuilds, rows.size(), o.steps);
+  fmt::print("rate={:.6g} seconds={:.6g} cpu_share={:.4f} mean_stress={:.9g} coordination={:.4f} rebuilds={} "
+             "particles={} steps={} ns_per_particle_step={:.4g} peak_bytes_per_particle={:.1f}\n",
+             n * static_cast<double>(o.steps) / sec, sec, cpu / (sec * o.threads), trace / (Dim * volume),
+             2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n, rebuilds, rows.size(), o.steps,
+             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n);
   return 0;
 }
 
@@ -178,6 +217,15 @@ int main(int argc, char** argv) {
     else if (k == "--steps") o.steps = std::strtoull(v.c_str(), nullptr, 10);
     else if (k == "--warmup") o.warmup = std::strtoull(v.c_str(), nullptr, 10);
     else if (k == "--threads") o.threads = std::atoi(v.c_str());
+    else if (k == "--tiles") {
+      std::size_t b = 0;
+      for (int d = 0; d < 3; ++d) {
+        o.tiles[static_cast<std::size_t>(d)] = std::max(1, std::atoi(v.c_str() + b));
+        b = v.find(',', b);
+        if (b == std::string::npos) break;
+        ++b;
+      }
+    }
     else {
       fmt::print(stderr, "unknown option {}\n", k);
       return 2;
@@ -185,7 +233,7 @@ int main(int argc, char** argv) {
   }
   if (o.dim != 2 && o.dim != 3) return 2;
   if (o.command == "build") return o.dim == 3 ? build<3>(o) : build<2>(o);
-  if (o.command == "run") return o.dim == 3 ? run<3>(o) : run<2>(o);
+  if (o.command == "run" || o.command == "scale") return o.dim == 3 ? run<3>(o) : run<2>(o);
   fmt::print(stderr, "unknown command {}\n", o.command);
   return 2;
 }

@@ -134,8 +134,9 @@ def run_peer(code, dim, threads, args, cache, env):
         sys.exit(f"could not read {code}'s output:\n{out[-3000:]}")
     seconds, _, steps = loops[-1]
     natoms = int(re.findall(r"(\d+) atoms", out)[0])
+    cpu = re.findall(r"([0-9.]+)% CPU use with", out)  # LAMMPS only: per task, of the timed loop
     return {"rate": natoms * int(steps) / float(seconds), "seconds": float(seconds), "mean_stress": float(pv[-1]),
-            "coordination": ""}
+            "coordination": "", "cpu_share": float(cpu[-1]) / 100 if cpu else None}
 
 
 def run_flexdem(dim, threads, args, cache, env):
@@ -143,7 +144,7 @@ def run_flexdem(dim, threads, args, cache, env):
                "--warmup", str(args.warmup), "--threads", str(threads)], dict(env, OMP_NUM_THREADS=str(threads)), cache)
     kv = dict(item.split("=", 1) for item in out.split() if "=" in item)
     return {"rate": float(kv["rate"]), "seconds": float(kv["seconds"]), "mean_stress": float(kv["mean_stress"]),
-            "coordination": float(kv["coordination"])}
+            "coordination": float(kv["coordination"]), "cpu_share": float(kv["cpu_share"])}
 
 
 def main():
@@ -189,7 +190,8 @@ def main():
           f"host {socket.gethostname()}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}", flush=True)
     with open(raw_path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["dim", "threads", "code", "rep", "rate", "seconds", "mean_stress", "coordination", "load1"])
+        w.writerow(["dim", "threads", "code", "rep", "rate", "seconds", "mean_stress", "coordination", "cpu_share",
+                    "cpu_rate", "load1"])
         for rep in range(args.reps):
             for d in dims:
                 for t in threads:
@@ -197,23 +199,30 @@ def main():
                         r = run_flexdem(d, t, args, cache, env) if code == "flexdem" else \
                             run_peer(code, d, t, args, cache, env)
                         r.update(dim=d, threads=t, code=code, rep=rep)
+                        # Throughput per CPU second actually given to each thread/rank: on a shared
+                        # machine the steadier measure (where the code reports its CPU share).
+                        r["cpu_rate"] = r["rate"] / r["cpu_share"] if r["cpu_share"] else None
                         rows.append(r)
                         load = os.getloadavg()[0]
                         w.writerow([d, t, code, rep, f"{r['rate']:.6g}", f"{r['seconds']:.6g}",
-                                    f"{r['mean_stress']:.9g}", r["coordination"], f"{load:.2f}"])
+                                    f"{r['mean_stress']:.9g}", r["coordination"],
+                                    f"{r['cpu_share']:.3f}" if r["cpu_share"] else "",
+                                    f"{r['cpu_rate']:.6g}" if r["cpu_rate"] else "", f"{load:.2f}"])
                         f.flush()
                         print(f"  rep {rep} {d}D {t} thr {code:<9} {r['rate']:.4g} p-steps/s  "
-                              f"mean stress {r['mean_stress']:.6g} Pa  (load {load:.2f})", flush=True)
+                              f"mean stress {r['mean_stress']:.6g} Pa  cpu share "
+                              f"{r['cpu_share'] if r['cpu_share'] else float('nan'):.2f}  (load {load:.2f})", flush=True)
 
     def median(d, t, code, key="rate"):
-        v = [r[key] for r in rows if r["dim"] == d and r["threads"] == t and r["code"] == code]
+        v = [r[key] for r in rows if r["dim"] == d and r["threads"] == t and r["code"] == code and r[key] is not None]
         return statistics.median(v) if v else None
 
     summary_path = results / f"peers-{stamp}-summary.csv"
     ok = True
     with open(summary_path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["dim", "threads", "code", "median_rate", "flexdem_over_code", "mean_stress", "stress_vs_flexdem"])
+        w.writerow(["dim", "threads", "code", "median_rate", "flexdem_over_code", "median_cpu_rate",
+                    "flexdem_over_code_cpu", "mean_stress", "stress_vs_flexdem"])
         print("\nmedian particle-steps/s, and flexdem / peer (same run)")
         print(f"{'':4} {'thr':>3} " + " ".join(f"{c:>12}" for c in codes) + "   " +
               " ".join(f"{'fd/' + c:>12}" for c in codes if c != "flexdem"))
@@ -221,15 +230,21 @@ def main():
             for t in threads:
                 med = {c: median(d, t, c) for c in codes}
                 line = f"{d}D   {t:>3} " + " ".join(f"{med[c]:>12.4g}" for c in codes) + "   "
+                extra = ""
                 for c in codes:
                     ratio = med["flexdem"] / med[c] if "flexdem" in med and med[c] else None
                     s_c = median(d, t, c, "mean_stress")
                     s_f = median(d, t, "flexdem", "mean_stress") if "flexdem" in med else None
-                    w.writerow([d, t, c, f"{med[c]:.6g}", f"{ratio:.4f}" if ratio else "", f"{s_c:.9g}",
+                    cr_c, cr_f = median(d, t, c, "cpu_rate"), median(d, t, "flexdem", "cpu_rate")
+                    cpu_ratio = cr_f / cr_c if cr_c and cr_f else None
+                    w.writerow([d, t, c, f"{med[c]:.6g}", f"{ratio:.4f}" if ratio else "",
+                                f"{cr_c:.6g}" if cr_c else "", f"{cpu_ratio:.4f}" if cpu_ratio else "", f"{s_c:.9g}",
                                 f"{(s_c - s_f) / s_f:+.3e}" if s_f else ""])
                     if c != "flexdem":
                         line += f" {ratio:>12.2f}" if ratio else f" {'-':>12}"
-                print(line)
+                    if c == "lammps" and cpu_ratio:
+                        extra = f"   (per CPU second: fd/lammps {cpu_ratio:.2f})"
+                print(line + extra)
         if 3 in dims and "flexdem" in codes and "lammps" in codes:
             print("\n3D mean stress after the timed steps (contact virial, compression positive):")
             for t in threads:

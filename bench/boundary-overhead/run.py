@@ -1,0 +1,103 @@
+#!/usr/bin/python3
+"""Cost per step of the flexible boundary against the rigid one, on the paper presets.
+
+    bench/boundary-overhead/run.py [--flexdem build/release/flexdem] [--dims 2,3] [--strain 0.004]
+                                   [--reps 2] [--specimen-2d CSV] [--specimen-3d CSV] [--preset paper|small]
+
+Each case is a `flexdem run` of the preset (configs/biaxial-<preset>.toml, configs/triaxial-<preset>.toml)
+from the same consolidated specimen (`specimen.file`; without one, a first rigid run makes it),
+sheared to --strain; the measure is the run's own `seconds_per_10k_steps` (summary.json), the wall
+time of the shear stage only (consolidation and the re-equilibration after the replacement are not
+in it). Cases alternate (rigid, flexible N_l = 5, 10, 15, 20, rigid, ...; 3D: rigid cylinder, WRA,
+WSA at N_l = 20); the ratio to the rigid boundary is taken between medians of the same run.
+Results: bench/results/boundary-overhead-<stamp>.csv. No VTK, no plots, no checkpoints.
+"""
+import argparse
+import csv
+import datetime
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def cases(dim):
+    if dim == 2:
+        return [("rigid", {"test.boundary": "rigid"})] + \
+            [(f"flexible N_l={n}", {"test.boundary": "flexible", "test.layers": n}) for n in (5, 10, 15, 20)]
+    return [("rigid", {"test.boundary": "rigid"}), ("wra N_l=20", {"test.boundary": "wra", "test.layers": 20}),
+            ("wsa N_l=20", {"test.boundary": "wsa", "test.layers": 20})]
+
+
+def flexdem_run(exe, config, out, settings, threads):
+    cmd = [str(exe), "run", str(config), "-o", str(out), "-q", "--no-plot"]
+    for k, v in settings.items():  # TOML values: strings quoted, booleans lower case
+        text = json.dumps(v) if isinstance(v, (str, bool)) else str(v)
+        cmd += ["--set", f"{k}={text}"]
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    return json.loads((out / "summary.json").read_text())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--flexdem", default=str(ROOT / "build" / "release" / "flexdem"))
+    ap.add_argument("--dims", default="2,3")
+    ap.add_argument("--preset", default="paper")
+    ap.add_argument("--strain", type=float, default=0.004, help="axial strain of the timed shear")
+    ap.add_argument("--reps", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="OpenMP threads (1: the least sensitive to other jobs on a shared machine)")
+    ap.add_argument("--specimen-2d", default="")
+    ap.add_argument("--specimen-3d", default="")
+    ap.add_argument("--results", default=str(ROOT / "bench" / "results"))
+    ap.add_argument("--work", default="", help="run folders (default: a temporary folder)")
+    args = ap.parse_args()
+    exe = Path(args.flexdem).resolve()
+    work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="boundary-overhead-"))
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
+    out_csv = results / f"boundary-overhead-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}.csv"
+    common = {"run.vtk": False, "run.checkpoint_seconds": 0, "test.target_strain": args.strain}
+    rows = []
+    with open(out_csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["dim", "case", "rep", "seconds_per_10k_steps", "shear_steps", "particles", "load1"])
+        for dim in [int(d) for d in args.dims.split(",")]:
+            config = ROOT / "configs" / f"{'biaxial' if dim == 2 else 'triaxial'}-{args.preset}.toml"
+            specimen = Path(getattr(args, f"specimen_{dim}d")) if getattr(args, f"specimen_{dim}d") else None
+            if specimen is None:
+                print(f"{dim}D: preparing the specimen (a rigid run of {config.name}) ...", flush=True)
+                flexdem_run(exe, config, work / f"{dim}d-prepare", dict(common, **{"test.boundary": "rigid"}),
+                            args.threads)
+                specimen = work / f"{dim}d-prepare" / "specimen.csv"
+            for rep in range(args.reps):
+                for name, settings in cases(dim):
+                    out = work / f"{dim}d-{name.replace(' ', '_').replace('=', '')}-{rep}"
+                    s = flexdem_run(exe, config, out, dict(common, **settings, **{"specimen.file": str(specimen)}),
+                                    args.threads)
+                    load = os.getloadavg()[0]
+                    rows.append((dim, name, s["seconds_per_10k_steps"]))
+                    w.writerow([dim, name, rep, f"{s['seconds_per_10k_steps']:.6g}", s["shear_steps"],
+                                s["n_particles"], f"{load:.2f}"])
+                    f.flush()
+                    print(f"  {dim}D {name:<18} rep {rep}: {s['seconds_per_10k_steps']:.4g} s / 10k steps "
+                          f"({s['shear_steps']} shear steps, load {load:.2f})", flush=True)
+    print("\nmedian seconds per 10,000 shear steps, and the ratio to the rigid boundary (same run)")
+    for dim in sorted({r[0] for r in rows}):
+        base = statistics.median([r[2] for r in rows if r[0] == dim and r[1] == "rigid"])
+        for name, _ in cases(dim):
+            m = statistics.median([r[2] for r in rows if r[0] == dim and r[1] == name])
+            print(f"  {dim}D {name:<18} {m:8.4g} s   x {m / base:.3f}  ({100 * (m / base - 1):+.1f}%)")
+    print(f"\nruns: {out_csv}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+#!/usr/bin/python3
+"""Cost per particle-step and peak memory per particle from 10k to 1M particles (3D dense, periodic).
+
+    bench/scaling/run.py [--build build/bench] [--threads 1] [--steps 300] [--max 1000000]
+
+Sizes: a 10,000-sphere packing, then the 27,600-sphere peer packing (bench/peers) repeated
+1, 2x2x2, 3x3x3 and 3x3x4 times (27.6k, 221k, 745k, 994k) in a periodic box: the same local
+structure at every size, so that only the memory traffic changes. Each size in its own process
+(`peer_bench scale`), so that its peak resident memory (ru_maxrss) is its own. Packings are built
+on first use into BUILD/peers (about a minute). Results: bench/results/scaling-<stamp>.csv.
+"""
+import argparse
+import csv
+import datetime
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run(cmd, env):
+    p = subprocess.run([str(c) for c in cmd], env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed: {' '.join(map(str, cmd))}\n{p.stdout[-2000:]}\n{p.stderr[-2000:]}")
+    return p.stdout
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=str(ROOT / "build" / "bench"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--warmup", type=int, default=50)
+    ap.add_argument("--max", type=int, default=1000000, help="largest size to run")
+    ap.add_argument("--results", default=str(ROOT / "bench" / "results"))
+    args = ap.parse_args()
+    exe = (Path(args.build) / "bench" / "peer_bench").resolve()
+    cache = (Path(args.build) / "peers").resolve()
+    env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), OMP_WAIT_POLICY="passive")
+    small = cache / "scale10k"
+    for d, count in ((cache, 0), (small, 10000)):
+        if not (d / "packing3d.csv").exists():
+            print(f"building the packing in {d} ...", flush=True)
+            print(run([exe, "build", "--dim", 3, "--out", d] + (["--count", count] if count else []), env).strip())
+    sizes = [(small, "1,1,1", 10000), (cache, "1,1,1", 27600), (cache, "2,2,2", 220800), (cache, "3,3,3", 745200),
+             (cache, "3,3,4", 993600)]
+    results = Path(args.results)
+    results.mkdir(parents=True, exist_ok=True)
+    out = results / f"scaling-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}.csv"
+    rows = []
+    with open(out, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["particles", "threads", "steps", "rate", "ns_per_particle_step", "peak_bytes_per_particle",
+                    "rebuilds", "cpu_share", "load1"])
+        for d, tiles, n in sizes:
+            if n > args.max:
+                continue
+            o = run([exe, "scale", "--dim", 3, "--dir", d, "--tiles", tiles, "--steps", args.steps,
+                     "--warmup", args.warmup, "--threads", args.threads], env)
+            kv = dict(item.split("=", 1) for item in o.split() if "=" in item)
+            load = os.getloadavg()[0]
+            rows.append(kv)
+            w.writerow([kv["particles"], args.threads, args.steps, kv["rate"], kv["ns_per_particle_step"],
+                        kv["peak_bytes_per_particle"], kv["rebuilds"], kv["cpu_share"], f"{load:.2f}"])
+            f.flush()
+            print(f"  {int(kv['particles']):>8} particles: {float(kv['ns_per_particle_step']):7.1f} ns/particle-step "
+                  f"(per CPU second {float(kv['ns_per_particle_step']) * float(kv['cpu_share']):6.1f}), "
+                  f"peak {float(kv['peak_bytes_per_particle']):6.0f} B/particle, {kv['rebuilds']} rebuilds, "
+                  f"load {load:.2f}", flush=True)
+    if rows:
+        base = float(rows[0]["ns_per_particle_step"]) * float(rows[0]["cpu_share"])
+        print("\ncost per particle-step per CPU second relative to the smallest size:")
+        for kv in rows:
+            c = float(kv["ns_per_particle_step"]) * float(kv["cpu_share"])
+            print(f"  {int(kv['particles']):>8}: x {c / base:.2f}")
+    print(f"\nresults: {out}")
+
+
+if __name__ == "__main__":
+    main()
