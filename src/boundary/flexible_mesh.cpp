@@ -101,6 +101,7 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_n_.assign(n_tris, Vec3{});
   m.tri_area_.assign(n_tris, 0.0);
   m.tri_vel_.assign(n_tris, 0.0);
+  m.tri_stiff_.assign(n_tris, 0.0);
 
   // Eq. 21 normals must point outward (Eq. 10/22 only a check).
   for (std::size_t t = 0; t < n_tris; ++t) {
@@ -179,7 +180,11 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
     tri_area_[t] = 0.5 * len;
   }
 
-  // (1) Piece servo velocities.
+  // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
+  // clamp per triangle would cut the pull of the soft triangles and bias the mean.
+  const bool stiff_w = spec_.servo == MeshServo::Triangle && spec_.stiffness_weights;
+  ServoSettings piece_servo = servo;
+  if (stiff_w) piece_servo.clamp = false;
   bool clamped = false;
   if (spec_.servo == MeshServo::Ring) {
     for (int k = bottom_; k < top_; ++k) {
@@ -192,7 +197,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         fn += l.normal_force;
         kn += l.kn_sum;
       }
-      const ServoOutput out = servo_velocity<3>(servo, a > 0.0 ? fn / a : 0.0, a, kn, ctx.dt);
+      const ServoOutput out = servo_velocity<3>(piece_servo, a > 0.0 ? fn / a : 0.0, a, kn, ctx.dt);
       clamped = clamped || out.clamped;
       for (std::size_t t = t0; t < t0 + per_ring; ++t) tri_vel_[t] = out.velocity;
     }
@@ -202,17 +207,22 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
       const double s = heron_area(walls.node_position(nodes_[tn[0]]), walls.node_position(nodes_[tn[1]]),
                                   walls.node_position(nodes_[tn[2]]));
       const PieceLoad<3>& l = walls.load(tris_[t]);
-      const ServoOutput out = servo_velocity<3>(servo, s > 0.0 ? l.normal_force / s : 0.0, s, l.kn_sum, ctx.dt);
+      const ServoOutput out =
+          servo_velocity<3>(piece_servo, s > 0.0 ? l.normal_force / s : 0.0, s, l.kn_sum, ctx.dt);
       clamped = clamped || out.clamped;
       tri_vel_[t] = out.velocity;
+      tri_stiff_[t] = s > 0.0 ? (out.virtual_stiffness ? servo.kn_wall / (servo.d50 * servo.d50) : l.kn_sum / s) : 0.0;
     }
   }
-  if (clamped) ++clamped_steps;
 
   // (3) Node velocities: Eq. 20 (interior, full normal) and Eq. 23 (vertex rings).
   const double vb = walls.plane_of(platens.bottom).velocity[2];
   const double vt = walls.plane_of(platens.top).velocity[2];
   const bool area_w = spec_.weights == NodeWeights::Area;
+  const auto raw_weight = [&](std::uint32_t t) {
+    return stiff_w ? tri_stiff_[t] : area_w ? tri_area_[t] : 1.0;
+  };
+  const double v_max = servo.relaxation * servo.d50 * servo.d50 * servo.target_pa / (servo.kn_wall * ctx.dt);
   for (int k = bottom_; k <= top_; ++k) {
     const bool vertex = k == bottom_ || k == top_;
     for (int j = 0; j < np_; ++j) {
@@ -220,23 +230,41 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
       const auto& inc = node_tris_[i];
       const int cnt = node_tri_count_[i];
       int n_active = 0;
-      double area_sum = 0.0;
-      for (int q = 0; q < cnt; ++q)
-        if (triangle_active(inc[static_cast<std::size_t>(q)])) {
-          ++n_active;
-          area_sum += tri_area_[inc[static_cast<std::size_t>(q)]];
-        }
-      Vec3 v{};
+      double weight_sum = 0.0, deepest = 0.0;
       for (int q = 0; q < cnt; ++q) {
         const std::uint32_t t = inc[static_cast<std::size_t>(q)];
         if (!triangle_active(t)) continue;
-        const double wgt = area_w && area_sum > 0.0 ? tri_area_[t] / area_sum : 1.0 / n_active;
+        ++n_active;
+        weight_sum += raw_weight(t);
+        deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
+      }
+      Vec3 v{}, normal{};  // normal: the node's vector area (direction only)
+      for (int q = 0; q < cnt; ++q) {
+        const std::uint32_t t = inc[static_cast<std::size_t>(q)];
+        if (!triangle_active(t)) continue;
+        const double wgt = weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
         v += (wgt * tri_vel_[t]) * tri_n_[t];
+        normal += tri_area_[t] * tri_n_[t];
+      }
+      if (vertex) {
+        v[2] = 0.0;
+        normal[2] = 0.0;
+      }
+      const double l2 = dot(normal, normal);
+      if (spec_.project_normal) v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
+      if (stiff_w && servo.clamp && norm(v) > v_max) {
+        v *= v_max / norm(v);
+        clamped = true;
+      }
+      if (spec_.overlap_guard > 0.0 && deepest > spec_.overlap_guard && dot(v, normal) < 0.0) {
+        v = Vec3{};  // would push its deepest particle further in
+        ++guarded_steps;
       }
       if (vertex) v[2] = k == bottom_ ? vb : vt;
       walls.node_velocity(nodes_[i]) = v;
     }
   }
+  if (clamped) ++clamped_steps;
 }
 
 void FlexibleMesh::promote(Walls<3>& walls, bool top, std::uint64_t step) {

@@ -39,6 +39,27 @@ struct FlexibleMeshSpec {
   NodeWeights weights = NodeWeights::Constant;
   std::uint16_t group = 2;    // Piece::group of the triangles
   std::uint16_t material = 0; // Piece::material of the triangles
+  // Not in the paper (on by default for WSA only): keep only the part of each node velocity
+  // along the node normal (the normalised mean of its triangles' normals, horizontal for the
+  // vertex rings). Under WSA the triangles around a node move at different speeds and the
+  // Eq. 20 sum has an in-surface part that slides nodes along the membrane with nothing to
+  // stop them; the mesh distorts, rings drift onto the platens and particles leak. With the
+  // projection the membrane only moves perpendicular to itself.
+  bool project_normal = false;
+  // Not in the paper (on by default for WSA only): a node whose triangles' deepest contact
+  // overlaps more than this fraction of the particle's radius does not move inward. A particle
+  // that touches the mesh only at a node carries 1/6 of its force into each of the node's six
+  // triangles, so Eq. A1 stops only at six times the load, an overlap beyond the radius: the
+  // particle is pushed through the membrane. 0 = off.
+  double overlap_guard = 0.0;
+  // Not in the paper (on by default for WSA only): a node takes its triangles' velocities
+  // weighted by their servo stiffness per area (sum kn / S, Eq. A4's virtual one without
+  // contact) instead of 1/6, and the velocity clamp acts on the node, not on the triangles.
+  // Eq. A1's gain is S / sum kn, so with equal weights a node rests where the gain-weighted
+  // mean pressure of its triangles is sigma_tar: the triangles with few contacts (high gain,
+  // low pressure) pull the mean above the target (+5% on the paper preset), and clamping
+  // those triangles pushes it below. With these weights a node rests where the plain mean is.
+  bool stiffness_weights = false;
 };
 
 class FlexibleMesh final : public LateralBoundary<3> {
@@ -59,7 +80,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   void control(Walls<3>& walls, const ParticleStore<3>& particles, const StepContext& ctx) override;
   void after_move(Walls<3>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override {
-    a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.vec(events);
+    a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.pod(guarded_steps), a.vec(events);
   }
 
   // LateralBoundary
@@ -115,6 +136,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
 
   std::uint64_t inverted_pieces = 0;   // normals that had to be flipped (Eq. 22 check), piece-steps
   std::uint64_t eliminated_rings = 0;  // node rings promoted to vertex rings
+  std::uint64_t guarded_steps = 0;     // node-steps held by the overlap guard
   std::vector<std::string> events;     // one line per elimination
 
  private:
@@ -147,6 +169,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;
   std::vector<double> tri_vel_;
+  std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
 };
 
 }  // namespace flexdem

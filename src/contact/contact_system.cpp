@@ -555,13 +555,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   }
   for (int u = 1; u < team; ++u) {
     const auto& buf = thread_loads_[static_cast<std::size_t>(u)];
-    for (PieceId p = 0; p < buf.size(); ++p) {
-      PieceLoad<Dim>& L = walls.load(p);
-      L.force += buf[p].force;
-      L.normal_force += buf[p].normal_force;
-      L.kn_sum += buf[p].kn_sum;
-      L.contacts += buf[p].contacts;
-    }
+    for (PieceId p = 0; p < buf.size(); ++p) walls.load(p).merge(buf[p]);
   }
   for (int u = 0; u < team; ++u) {
     const auto& a = pp[static_cast<std::size_t>(u)];
@@ -785,6 +779,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       L.normal_force += share * f.normal_force;
       L.kn_sum += share * law.kn;
       L.contacts += share;
+      L.max_overlap = std::max(L.max_overlap, overlap / r);
     };
     add_load(wall_piece_[e]);
     more_loads(add_load);

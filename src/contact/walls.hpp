@@ -50,6 +50,15 @@ struct PieceLoad {
   double normal_force = 0;  // [N] sum of contact normal force magnitudes
   double kn_sum = 0;        // [N/m] sum of kn over touching contacts (shared ones split)
   double contacts = 0;      // number of touching contacts (shared ones split)
+  double max_overlap = 0;   // [-] largest overlap / particle radius among its contacts
+
+  void merge(const PieceLoad& o) {
+    force += o.force;
+    normal_force += o.normal_force;
+    kn_sum += o.kn_sum;
+    contacts += o.contacts;
+    max_overlap = max_overlap > o.max_overlap ? max_overlap : o.max_overlap;
+  }
 };
 
 template <int Dim>

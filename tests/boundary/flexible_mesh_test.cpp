@@ -342,6 +342,104 @@ TEST(FlexibleMesh, WsaServoesEveryTriangleWithItsHeronArea) {
   EXPECT_NEAR(rig.mesh.area(rig.walls), tri_sum, 1e-9 * tri_sum);
 }
 
+/// The local triangles that touch local node ln.
+std::vector<std::size_t> triangles_at(const FlexibleMesh& m, std::uint32_t ln) {
+  std::vector<std::size_t> out;
+  for (std::size_t t = 0; t < m.triangles().size(); ++t)
+    for (std::uint32_t q : m.triangle_nodes(t))
+      if (q == ln) out.push_back(t);
+  return out;
+}
+
+/// Velocity of interior node (7, 3) when its six triangles carry pressures whose plain mean
+/// is sigma_tar but whose contact stiffnesses differ (the soft ones below the target).
+Vec3 node_velocity_with_uneven_triangles(bool stabilised) {
+  FlexibleMeshSpec s = paper_spec();
+  s.servo = MeshServo::Triangle;
+  s.project_normal = stabilised;
+  s.stiffness_weights = stabilised;
+  Rig rig(s);
+  const ServoSettings sv = servo_settings();
+  const auto ln = static_cast<std::uint32_t>(7 * 30 + 3);
+  const auto tris = triangles_at(rig.mesh, ln);
+  EXPECT_EQ(tris.size(), 6u);
+  const double dp[6] = {-0.02, -0.02, -0.02, 0.02, 0.02, 0.02};    // of sigma_tar, mean 0
+  const double kn[6] = {1.2e7, 1.2e7, 1.2e7, 6e7, 6e7, 6e7};      // 1 contact vs 5
+  for (std::size_t q = 0; q < 6; ++q) {
+    const auto& tn = rig.mesh.triangle_nodes(tris[q]);
+    const auto pos = [&](std::uint32_t l) { return rig.walls.node_position(rig.mesh.nodes()[l]); };
+    const double area = FlexibleMesh::heron_area(pos(tn[0]), pos(tn[1]), pos(tn[2]));
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[tris[q]]);
+    l.normal_force = (1.0 + dp[q]) * sv.target_pa * area;
+    l.kn_sum = kn[q];
+  }
+  rig.control();
+  return rig.walls.node_velocity(rig.mesh.node(7, 3));
+}
+
+TEST(FlexibleMesh, WsaStiffnessWeightsPutANodeAtRestWhereThePlainMeanPressureIsTheTarget) {
+  // Eq. A1 gains S / sum kn: with 1/6 weights the soft (under-pressured) triangles win and
+  // the node moves inward although the mean pressure around it is sigma_tar.
+  const Vec3 paper = node_velocity_with_uneven_triangles(false);
+  const Vec3 stabilised = node_velocity_with_uneven_triangles(true);
+  const Vec3 radial{{std::cos(2 * kPi * (3 + 0.5) / 30), std::sin(2 * kPi * (3 + 0.5) / 30), 0.0}};
+  EXPECT_LT(dot(paper, radial), -0.1 * no_contact_speed() * 0.02);
+  EXPECT_LT(norm(stabilised), 0.02 * norm(paper));
+}
+
+TEST(FlexibleMesh, WsaNodesMoveAlongTheirNormalOnly) {
+  // Neighbouring triangles at different speeds: Eq. 20 has an in-surface part (it slides the
+  // node along the membrane); the projection keeps the part along the node normal.
+  for (bool project : {false, true}) {
+    FlexibleMeshSpec s = paper_spec();
+    s.servo = MeshServo::Triangle;
+    s.project_normal = project;
+    Rig rig(s);
+    const auto ln = static_cast<std::uint32_t>(5 * 30 + 10);
+    const auto tris = triangles_at(rig.mesh, ln);
+    const ServoSettings sv = servo_settings();
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[tris[0]]);
+    l.normal_force = 1.5 * sv.target_pa * rig.mesh.triangle_areas()[tris[0]];
+    l.kn_sum = 1e9;  // one overloaded triangle, the other five without contact
+    rig.control();
+    const Vec3 v = rig.walls.node_velocity(rig.mesh.node(5, 10));
+    const Vec3 radial{{std::cos(2 * kPi * (10 + 0.5) / 30), std::sin(2 * kPi * (10 + 0.5) / 30), 0.0}};
+    const double in_surface = norm(v - dot(v, radial) * radial);
+    if (project)
+      EXPECT_LT(in_surface, 1e-12 * norm(v));
+    else
+      EXPECT_GT(in_surface, 1e-3 * norm(v));
+  }
+}
+
+TEST(FlexibleMesh, TheOverlapGuardStopsANodeFromPushingAParticleThrough) {
+  // A particle touching the mesh only at node (6, 4): each of the six triangles carries 1/6 of
+  // its load and reads a low pressure, so the node would keep moving inward.
+  for (double overlap : {0.2, 0.6}) {
+    FlexibleMeshSpec s = paper_spec();
+    s.servo = MeshServo::Triangle;
+    s.overlap_guard = 0.5;
+    Rig rig(s);
+    const ServoSettings sv = servo_settings();
+    for (std::size_t t : triangles_at(rig.mesh, static_cast<std::uint32_t>(6 * 30 + 4))) {
+      PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+      l.normal_force = 0.1 * sv.target_pa * rig.mesh.triangle_areas()[t];
+      l.kn_sum = 2e6;
+      l.max_overlap = overlap;
+    }
+    rig.control();
+    const Vec3 v = rig.walls.node_velocity(rig.mesh.node(6, 4));
+    const Vec3 radial{{std::cos(2 * kPi * 4 / 30), std::sin(2 * kPi * 4 / 30), 0.0}};
+    if (overlap < 0.5) {
+      EXPECT_LT(dot(v, radial), 0.0);
+      EXPECT_EQ(rig.mesh.guarded_steps, 0u);
+    } else {
+      EXPECT_EQ(norm(v), 0.0);
+      EXPECT_EQ(rig.mesh.guarded_steps, 7u);  // the node and its six neighbours (same triangles)
+    }
+  }
+}
+
 TEST(FlexibleMesh, ACoarseMeshTellsPointsJustInsideAFaceFromPointsJustOutside) {
   FlexibleMeshSpec s;
   s.layers = 2;
