@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -11,6 +13,7 @@
 #include <vector>
 
 #include "core/types.hpp"
+#include "io/checkpoint_file.hpp"
 #include "io/config_reader.hpp"
 #include "lab/config_schema.hpp"
 #include "lab/study.hpp"
@@ -90,29 +93,81 @@ int plot(const fs::path& exe, const std::vector<std::string>& dirs, const std::s
   return flexdem::run_plots(*script, runs, out, strains, quiet ? fs::path("/dev/null") : fs::path{});
 }
 
-int run(const fs::path& exe, const std::string& config, std::string out_dir, const std::vector<std::string>& sets,
-        bool quiet, bool make_plots, bool resume) {
-  auto cfg = flexdem::ConfigReader::from_file(config);
-  for (const auto& s : sets) cfg.apply_override(s);
+/// The signal that asked the run to stop (SIGINT, SIGTERM), 0 while none did. A global
+/// because a signal handler can reach nothing else; the run polls it (RunOptions::interrupt).
+std::atomic<int> g_interrupt{0};
+static_assert(std::atomic<int>::is_always_lock_free);  // so the handler may store into it
+
+void on_interrupt(int sig) {
+  if (g_interrupt.load() != 0) std::_Exit(128 + sig);  // a second Ctrl-C: stop now
+  g_interrupt.store(sig);
+}
+
+void catch_interrupts() {
+  std::signal(SIGINT, on_interrupt);
+  std::signal(SIGTERM, on_interrupt);
+}
+
+struct RunArgs {
+  bool quiet = false, make_plots = true;
+};
+
+/// Runs (or continues) the test of a checked config in out_dir; the exit code.
+int execute(const fs::path& exe, flexdem::ConfigReader& cfg, const std::string& out_dir,
+            flexdem::RunOptions options, const RunArgs& args) {
   const flexdem::CompressionSpec spec = flexdem::read_compression_spec(cfg);
   cfg.check_unknown_keys();  // every error is raised before anything is written
-  if (out_dir.empty()) out_dir = (fs::path("runs") / fs::path(config).stem()).string();
-  Progress progress(quiet);
-  const auto summary = flexdem::run_compression_test(
+  Progress progress(args.quiet);
+  catch_interrupts();
+  options.interrupt = &g_interrupt;
+  const auto res = flexdem::run_compression_test(
       spec, out_dir, cfg.resolved_toml(),
       [&](std::string_view stage, double strain, std::uint64_t step, double f) { progress(stage, strain, step, f); },
-      resume);
+      options);
   progress.clear();
-  if (!fs::exists(fs::path(out_dir) / "summary.json")) {  // stopped early (run.stop_after_steps)
-    if (!quiet) fmt::print(stderr, "stopped: resume with flexdem run {} -o {} --resume\n", config, out_dir);
+  if (res.end == flexdem::RunEnd::Stopped) {
+    if (!args.quiet) fmt::print(stderr, "stopped at step {}: continue with flexdem resume {}\n", res.step, out_dir);
     return 0;
   }
-  if (!quiet)
+  if (res.end == flexdem::RunEnd::Interrupted) {
+    const int sig = g_interrupt.load();
+    if (!args.quiet)
+      fmt::print(stderr, "interrupted by signal {} at step {}{}: continue with flexdem resume {}\n", sig, res.step,
+                 res.checkpointed ? " (checkpoint written)" : " (before shearing: resume starts again)", out_dir);
+    return 128 + sig;
+  }
+  const auto& summary = res.summary;
+  if (!args.quiet)
     fmt::print(stderr, "done: {} (peak q {:.2f} kPa, sigma3 {:.3f} kPa, {} escaped)\n", out_dir,
                summary.peak_q / 1e3, summary.sigma3_mean_shear / 1e3, summary.escaped_particles);
-  if (make_plots && plot(exe, {out_dir}, "", {}, quiet) != 0 && !quiet)
+  if (args.make_plots && plot(exe, {out_dir}, "", {}, args.quiet) != 0 && !args.quiet)
     fmt::print(stderr, "plots incomplete (matplotlib missing? try: flexdem plot {})\n", out_dir);
   return 0;
+}
+
+int run(const fs::path& exe, const std::string& config, std::string out_dir, const std::vector<std::string>& sets,
+        const RunArgs& args, bool resume, bool force) {
+  auto cfg = flexdem::ConfigReader::from_file(config);
+  for (const auto& s : sets) cfg.apply_override(s);
+  if (out_dir.empty()) out_dir = (fs::path("runs") / fs::path(config).stem()).string();
+  return execute(exe, cfg, out_dir, flexdem::RunOptions{.resume = resume, .force = force}, args);
+}
+
+/// Continues the run of a folder from its config.toml and last good checkpoint; a run stopped
+/// before its first checkpoint (before shearing) starts again.
+int resume_run(const fs::path& exe, const std::string& dir, const std::vector<std::string>& sets, const RunArgs& args) {
+  const fs::path d(dir);
+  if (!fs::exists(d / "config.toml"))
+    throw flexdem::InputError(fmt::format("resume: '{}' is not a run folder (no config.toml)", dir));
+  if (fs::exists(d / "summary.json"))
+    throw flexdem::InputError(fmt::format("resume: the run in '{}' has finished (summary.json): nothing to resume", dir));
+  auto cfg = flexdem::ConfigReader::from_file(d / "config.toml");
+  cfg.apply_override("run.stop_after_steps=0");  // the saved config stopped there: go on to the end
+  for (const auto& s : sets) cfg.apply_override(s);
+  const bool from_checkpoint = flexdem::has_checkpoint(d);
+  if (!from_checkpoint && !args.quiet)
+    fmt::print(stderr, "resume: no checkpoint in {} (stopped before shearing): starting the run again\n", dir);
+  return execute(exe, cfg, dir, flexdem::RunOptions{.resume = from_checkpoint, .force = !from_checkpoint}, args);
 }
 
 int study(const fs::path& exe, const std::string& config, const std::string& out_dir, int jobs, bool quiet,
@@ -154,8 +209,17 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--set", sets, "override a config key, e.g. --set servo.sigma3=1e5")->type_name("KEY=VALUE");
   run_cmd->add_flag("-q,--quiet", quiet, "no progress output");
   run_cmd->add_flag("--no-plot", no_plot, "do not make the plots at the end");
-  bool resume = false;
-  run_cmd->add_flag("--resume", resume, "continue from RUN_DIR/checkpoint.bin (same config and --set)");
+  bool resume = false, force = false;
+  run_cmd->add_flag("--resume", resume, "continue from RUN_DIR's last checkpoint (same config and --set)");
+  run_cmd->add_flag("--force", force, "overwrite the outputs of an earlier run in RUN_DIR");
+
+  std::string resume_dir;
+  std::vector<std::string> resume_sets;
+  auto* resume_cmd = app.add_subcommand("resume", "continue an interrupted run from its last good checkpoint");
+  resume_cmd->add_option("run_dir", resume_dir, "run folder (holds config.toml and checkpoint.bin)")->required();
+  resume_cmd->add_option("--set", resume_sets, "override a key of the saved config")->type_name("KEY=VALUE");
+  resume_cmd->add_flag("-q,--quiet", quiet, "no progress output");
+  resume_cmd->add_flag("--no-plot", no_plot, "do not make the plots at the end");
 
   std::vector<std::string> plot_dirs;
   std::string plot_out;
@@ -179,12 +243,17 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   try {
-    if (*run_cmd) return run(exe, config, out_dir, sets, quiet, !no_plot, resume);
+    const RunArgs args{.quiet = quiet, .make_plots = !no_plot};
+    if (*run_cmd) return run(exe, config, out_dir, sets, args, resume, force);
+    if (*resume_cmd) return resume_run(exe, resume_dir, resume_sets, args);
     if (*plot_cmd) return plot(exe, plot_dirs, plot_out, strains, quiet) == 0 ? 0 : 1;
     if (*study_cmd) return study(exe, study_config, study_out, jobs, quiet, !no_plot, dry_run);
   } catch (const flexdem::InputError& e) {
     fmt::print(stderr, "flexdem: error: {}\n", e.what());
     return 2;
+  } catch (const flexdem::SimulationError& e) {
+    fmt::print(stderr, "flexdem: simulation stopped: {}\n", e.what());
+    return 3;
   } catch (const std::exception& e) {
     fmt::print(stderr, "flexdem: internal error: {}\n", e.what());
     return 1;

@@ -28,4 +28,11 @@ class InputError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// The simulation became unstable (NaN, runaway particle, overlap, escape, servo diverging):
+/// the message names the cause, the step and the particle or wall piece.
+class SimulationError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 }  // namespace flexdem

@@ -1,6 +1,8 @@
 #include "io/atomic_file.hpp"
 
+#include <fcntl.h>
 #include <fmt/format.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -15,36 +17,82 @@ namespace flexdem {
 
 namespace fs = std::filesystem;
 
-void write_file_atomic(const fs::path& path, std::string_view content) {
-  const auto fail = [&](const std::string& why) {
-    return std::runtime_error(fmt::format("cannot write file '{}': {}", path.string(), why));
-  };
+namespace {
+
+std::runtime_error write_error(const fs::path& path, const std::string& why) {
+  return std::runtime_error(fmt::format("cannot write file '{}': {}", path.string(), why));
+}
+
+void make_parent(const fs::path& path) {
   std::error_code ec;
-  if (path.has_parent_path()) {
-    fs::create_directories(path.parent_path(), ec);
-    if (ec) throw fail(fmt::format("cannot create folder '{}': {}", path.parent_path().string(), ec.message()));
+  if (!path.has_parent_path()) return;
+  fs::create_directories(path.parent_path(), ec);
+  if (ec) throw write_error(path, fmt::format("cannot create folder '{}': {}", path.parent_path().string(), ec.message()));
+}
+
+void write_stream(const fs::path& tmp, std::string_view content) {
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  if (!out) throw write_error(tmp, std::strerror(errno));
+  out.write(content.data(), static_cast<std::streamsize>(content.size()));
+  out.flush();
+  out.close();
+  if (out.fail()) throw write_error(tmp, std::strerror(errno));
+}
+
+}  // namespace
+
+void write_file_synced(const fs::path& path, std::string_view content) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw write_error(path, std::strerror(errno));
+  std::size_t done = 0;
+  while (done < content.size()) {
+    const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string why = std::strerror(errno);
+      ::close(fd);
+      throw write_error(path, why);
+    }
+    done += static_cast<std::size_t>(n);
   }
+  if (::fsync(fd) != 0) {
+    const std::string why = std::strerror(errno);
+    ::close(fd);
+    throw write_error(path, "fsync: " + why);
+  }
+  if (::close(fd) != 0) throw write_error(path, std::strerror(errno));
+}
+
+void sync_folder(const fs::path& folder) {
+  const fs::path f = folder.empty() ? fs::path(".") : folder;
+  const int fd = ::open(f.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) throw write_error(f, std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const std::string why = rc != 0 ? std::strerror(errno) : "";
+  ::close(fd);
+  if (rc != 0) throw write_error(f, "fsync of the folder: " + why);
+}
+
+void write_file_atomic(const fs::path& path, std::string_view content, Durability durability) {
+  make_parent(path);
   // Same folder as the target: rename is atomic only within one file system.
   fs::path tmp = path;
   tmp += ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw fail(fmt::format("cannot open '{}': {}", tmp.string(), std::strerror(errno)));
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.flush();
-    out.close();
-    if (out.fail()) {
-      const std::string why = std::strerror(errno);
-      fs::remove(tmp, ec);
-      throw fail(fmt::format("write to '{}' failed: {}", tmp.string(), why));
-    }
+  std::error_code ec;
+  try {
+    if (durability == Durability::Fsync) write_file_synced(tmp, content);
+    else write_stream(tmp, content);
+  } catch (...) {
+    fs::remove(tmp, ec);
+    throw;
   }
   fs::rename(tmp, path, ec);
   if (ec) {
     const std::string why = ec.message();
     fs::remove(tmp, ec);
-    throw fail(fmt::format("cannot rename '{}' over it: {}", tmp.string(), why));
+    throw write_error(path, fmt::format("cannot rename '{}' over it: {}", tmp.string(), why));
   }
+  if (durability == Durability::Fsync) sync_folder(path.parent_path());
 }
 
 std::string read_file(const fs::path& path) {

@@ -222,14 +222,20 @@ std::string describe(const toml::node& n) {
   if (n.is_table()) return "a table";
   if (is_array_of_tables(n)) return "an array of tables";
   std::string s = emit_value(n);
-  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  if (s.size() > 60) {
+    s.resize(57);
+    s += "...";
+  }
   return s;
 }
 
-std::string describe_range(const Range& r) {
+/// " Pa", or "" for a key without a unit.
+std::string with_unit(std::string_view unit) { return unit.empty() ? std::string() : " " + std::string(unit); }
+
+std::string describe_range(const Range& r, std::string_view unit = {}) {
   std::string lo, hi;
-  if (r.min) lo = fmt::format("{} {}", r.min_exclusive ? ">" : ">=", format_number(*r.min));
-  if (r.max) hi = fmt::format("{} {}", r.max_exclusive ? "<" : "<=", format_number(*r.max));
+  if (r.min) lo = fmt::format("{} {}{}", r.min_exclusive ? ">" : ">=", format_number(*r.min), with_unit(unit));
+  if (r.max) hi = fmt::format("{} {}{}", r.max_exclusive ? "<" : "<=", format_number(*r.max), with_unit(unit));
   if (!lo.empty() && !hi.empty()) return "must be " + lo + " and " + hi;
   if (!lo.empty()) return "must be " + lo;
   if (!hi.empty()) return "must be " + hi;
@@ -245,16 +251,17 @@ bool in_range(double v, const Range& r) {
 
 [[noreturn]] void fail(const std::string& what) { throw InputError("config error: " + what); }
 
-void check_range(std::string_view key, double v, const Range& r) {
+void check_range(std::string_view key, double v, const Range& r, std::string_view unit = {}) {
   if (!in_range(v, r))
-    fail(fmt::format("{} = {} is out of range: {}", key, format_number(v), describe_range(r)));
+    fail(fmt::format("{} = {}{} is out of range: {}", key, format_number(v), with_unit(unit), describe_range(r, unit)));
 }
 
 /// A number where a double is asked: integers are accepted.
-double to_double(std::string_view key, const toml::node& n) {
+double to_double(std::string_view key, const toml::node& n, std::string_view unit = {}) {
   if (const auto* f = n.as_floating_point()) return f->get();
   if (const auto* i = n.as_integer()) return static_cast<double>(i->get());
-  fail(fmt::format("{} must be a number, got {}", key, describe(n)));
+  fail(fmt::format("{} must be a number{}, got {}", key, unit.empty() ? "" : fmt::format(" (in {})", unit),
+                   describe(n)));
 }
 
 /// An integer; a float only if it is integral and representable.
@@ -537,30 +544,30 @@ void ConfigReader::apply_override(std::string_view assignment) {
   impl_->overridden.push_back(clean_key);
 }
 
-double ConfigReader::get_double(std::string_view key, double def, Range r) {
-  auto v = get_optional_double(key, r);
+double ConfigReader::get_double(std::string_view key, double def, Range r, std::string_view unit) {
+  auto v = get_optional_double(key, r, unit);
   if (v) return *v;
   if (std::isfinite(def)) impl_->record(key, def);
   return def;
 }
 
-std::optional<double> ConfigReader::get_optional_double(std::string_view key, Range r) {
+std::optional<double> ConfigReader::get_optional_double(std::string_view key, Range r, std::string_view unit) {
   impl_->mark_known(key);
   const toml::node* n = impl_->find(key);
   if (!n) return std::nullopt;
-  const double v = to_double(key, *n);
-  check_range(key, v, r);
+  const double v = to_double(key, *n, unit);
+  check_range(key, v, r, unit);
   impl_->record(key, v);
   return v;
 }
 
-std::int64_t ConfigReader::get_int(std::string_view key, std::int64_t def, Range r) {
+std::int64_t ConfigReader::get_int(std::string_view key, std::int64_t def, Range r, std::string_view unit) {
   impl_->mark_known(key);
   const toml::node* n = impl_->find(key);
   std::int64_t v = def;
   if (n) {
     v = to_int(key, *n);
-    check_range(key, static_cast<double>(v), r);
+    check_range(key, static_cast<double>(v), r, unit);
   }
   impl_->record(key, v);
   return v;

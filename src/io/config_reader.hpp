@@ -53,10 +53,11 @@ class ConfigReader {
   /// the path is a value rather than a table.
   void apply_override(std::string_view assignment);
 
-  double get_double(std::string_view key, double def, Range r = {});
-  std::optional<double> get_optional_double(std::string_view key, Range r = {});
+  /// `unit` ("Pa", "m", "steps") is stated in the error messages of the key.
+  double get_double(std::string_view key, double def, Range r = {}, std::string_view unit = {});
+  std::optional<double> get_optional_double(std::string_view key, Range r = {}, std::string_view unit = {});
   /// A float is accepted only if it is integral (1e4).
-  std::int64_t get_int(std::string_view key, std::int64_t def, Range r = {});
+  std::int64_t get_int(std::string_view key, std::int64_t def, Range r = {}, std::string_view unit = {});
   bool get_bool(std::string_view key, bool def);
   /// `allowed` empty means any string.
   std::string get_string(std::string_view key, std::string def,

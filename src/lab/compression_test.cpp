@@ -12,13 +12,16 @@
 #include "boundary/platens.hpp"
 #include "boundary/rigid_lateral.hpp"
 #include "engine/simulation.hpp"
-#include "io/atomic_file.hpp"
+#include "engine/stability.hpp"
 #include "io/archive.hpp"
+#include "io/atomic_file.hpp"
+#include "io/checkpoint_file.hpp"
 #include "io/csv.hpp"
 #include "io/json.hpp"
 #include "io/packing.hpp"
 #include "io/vtk.hpp"
 #include "lab/generate.hpp"
+#include "lab/run_folder.hpp"
 #include "particles/particle_store.hpp"
 
 namespace flexdem {
@@ -59,40 +62,93 @@ PieceStats piece_stats(const std::vector<PiecePressure>& pieces) {
   return s;
 }
 
+/// Bad input that only the whole spec shows, found before anything is written.
+template <int Dim>
+void check_spec(const CompressionSpec& spec) {
+  using V = Vec<Dim>;
+  const double rho = spec.density * spec.density_scaling;
+  double rmin = 0.0, rmax = 0.0;
+  if (!spec.specimen_in.empty()) {
+    const fs::path walls = fs::path(spec.specimen_in).replace_extension(".walls.csv");
+    for (const fs::path& f : {fs::path(spec.specimen_in), walls})
+      if (!fs::is_regular_file(f))
+        throw InputError(fmt::format("specimen.file = \"{}\": '{}' does not exist (a saved specimen is "
+                                     "specimen.csv with specimen.walls.csv beside it)",
+                                     spec.specimen_in.string(), f.string()));
+    rmin = 1e300;
+    for (const auto& r : read_packing<Dim>(spec.specimen_in)) {
+      rmin = std::min(rmin, r.r);
+      rmax = std::max(rmax, r.r);
+    }
+  } else {
+    const double volume = Dim == 2 ? spec.height * spec.width : kPi * 0.25 * spec.width * spec.width * spec.height;
+    // the exact-porosity rescaling moves rmin by a few percent at most: stay on the safe side
+    rmin = 0.95 * rmin_for_porosity<Dim>(spec.count, volume, spec.porosity, spec.radius_ratio);
+    rmax = rmin / 0.95 * spec.radius_ratio;
+    if (2.0 * rmax > 0.5 * std::min(spec.width, spec.height))
+      throw InputError(fmt::format("specimen.count = {} is too small for the specimen: the largest particle "
+                                   "(d = {:.4g} m) is wider than half of specimen.width / height ({:.4g} m, "
+                                   "{:.4g} m); use more particles",
+                                   spec.count, 2.0 * rmax, spec.width, spec.height));
+  }
+  if (spec.dt <= 0.0) return;
+  ParticleStore<Dim> one;
+  one.add(0, V{}, rmin, rho);
+  ContactSettings c;
+  c.particle = spec.particle;
+  c.wall = {spec.wall};
+  const double stable = stable_step(one, c).value();
+  if (spec.dt > stable)
+    throw InputError(fmt::format("run.dt = {:.6g} s is above the stable time step {:.6g} s of the smallest "
+                                 "particle (r = {:.4g} m): must be in (0, {:.6g}] s",
+                                 spec.dt, stable, rmin, stable));
+}
+
+/// Thrown by Runner::step() when the interrupt flag is raised before shearing (no checkpoint).
+struct Interrupted {};
+
 template <int Dim>
 class Runner {
  public:
   using V = Vec<Dim>;
 
-  Runner(const CompressionSpec& spec, fs::path dir, ProgressFn progress, bool resume = false)
-      : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)), resume_(resume) {}
+  Runner(const CompressionSpec& spec, fs::path dir, ProgressFn progress, RunOptions options)
+      : spec_(spec), dir_(std::move(dir)), progress_(std::move(progress)), sim_(settings(spec)), opt_(options) {}
 
-  CompressionSummary run(const std::string& resolved_config) {
-    check_user_dt();  // bad input fails before anything is written
+  RunResult run(const std::string& resolved_config) {
+    check_spec<Dim>(spec_);  // bad input fails before anything is written
     t_start_ = Clock::now();
-    if (resume_) {
-      if (!fs::exists(dir_ / "checkpoint.bin"))
-        throw InputError(fmt::format("--resume: no checkpoint in '{}' (finished runs delete theirs)", dir_.string()));
+    last_checkpoint_ = Clock::now();
+    if (opt_.resume) {
+      if (!has_checkpoint(dir_))
+        throw InputError(fmt::format("resume: no checkpoint in '{}' (finished runs delete theirs)", dir_.string()));
       resume();
-      if (shear()) finish();
-      return summary_;
-    }
-    fs::create_directories(dir_);
-    write_file_atomic(dir_ / "config.toml", resolved_config);
-    if (spec_.specimen_in.empty()) {
-      prepare();
-      consolidate();
-      save_specimen();
     } else {
-      load_specimen();
-      consolidate();
+      claim_folder();
+      write_file_atomic(dir_ / "config.toml", resolved_config);
+      try {
+        if (spec_.specimen_in.empty()) {
+          prepare();
+          consolidate();
+          save_specimen();
+        } else {
+          load_specimen();
+          consolidate();
+        }
+        summary_.porosity_after_consolidation = porosity();
+        summary_.consolidated = consolidated_;
+        replace_boundary();
+        begin_shear();
+      } catch (const Interrupted&) {
+        log(fmt::format("interrupted (signal {}) at step {} during {}: no checkpoint before shearing, "
+                        "resume starts the run again", interrupt_signal(), sim_.step_index(), stage_));
+        flush();
+        return result(RunEnd::Interrupted);
+      }
     }
-    summary_.porosity_after_consolidation = porosity();
-    summary_.consolidated = consolidated_;
-    replace_boundary();
-    begin_shear();
-    if (shear()) finish();
-    return summary_;
+    const RunEnd end = shear();
+    if (end == RunEnd::Finished) finish();
+    return result(end);
   }
 
  private:
@@ -106,33 +162,33 @@ class Runner {
     return out;
   }
 
-  /// A user dt must be stable for the smallest particle of the specimen.
-  void check_user_dt() const {
-    if (spec_.dt <= 0.0) return;
-    double rmin = 0.0;
-    if (!spec_.specimen_in.empty()) {
-      rmin = 1e300;
-      for (const auto& r : read_packing<Dim>(spec_.specimen_in)) rmin = std::min(rmin, r.r);
-    } else {
-      const double volume = Dim == 2 ? spec_.height * spec_.width : kPi * 0.25 * spec_.width * spec_.width * spec_.height;
-      // the exact-porosity rescaling moves rmin by a few percent at most: stay on the safe side
-      rmin = 0.95 * rmin_for_porosity<Dim>(spec_.count, volume, spec_.porosity, spec_.radius_ratio);
+  RunResult result(RunEnd end) const {
+    return RunResult{.summary = summary_, .end = end, .checkpointed = end != RunEnd::Finished && checkpointed_,
+                     .step = sim_.step_index()};
+  }
+
+  int interrupt_signal() const { return opt_.interrupt ? opt_.interrupt->load(std::memory_order_relaxed) : 0; }
+
+  /// An earlier run in the folder is kept unless --force, which clears its outputs first.
+  void claim_folder() {
+    const auto present = run_outputs_present(dir_);
+    if (!present.empty()) {
+      if (!opt_.force)
+        throw InputError(fmt::format("output folder '{}' holds an earlier run ({}): add --force to overwrite it, "
+                                     "or choose another folder with -o",
+                                     dir_.string(), present.front().filename().string()));
+      std::vector<fs::path> keep;
+      if (!spec_.specimen_in.empty())
+        keep = {spec_.specimen_in, fs::path(spec_.specimen_in).replace_extension(".walls.csv")};
+      clear_run_outputs(dir_, keep);
     }
-    ParticleStore<Dim> one;
-    one.add(0, V{}, rmin, density());
-    ContactSettings c;
-    c.particle = spec_.particle;
-    c.wall = {spec_.wall};
-    const double stable = stable_step(one, c).value();
-    if (spec_.dt > stable)
-      throw InputError(fmt::format("run.dt = {:.6g} s is above the stable time step {:.6g} s of the smallest "
-                                   "particle (r = {:.4g} m): must be in (0, {:.6g}]",
-                                   spec_.dt, stable, rmin, stable));
+    fs::create_directories(dir_);
   }
 
   // ---- stages -------------------------------------------------------------
 
   void build_walls(double height, double half_width) {
+    wall_height_ = height;
     platen_ids_ = Platens<Dim>::add(sim_.walls(), height);
     auto rigid = std::make_unique<RigidLateral<Dim>>(
         RigidLateral<Dim>::build(sim_.walls(), half_width, platen_ids_, servo_settings()));
@@ -312,6 +368,7 @@ class Runner {
     for (PieceId id : rigid_->walls_ids()) W.retire(id);
     sim_.remove_controller(rigid_);
     rigid_ = nullptr;
+    // cppcheck-suppress danglingLifetime ; flex is moved into sim_ below, which keeps it alive
     lateral_ = flex.get();
     platens_->set_lateral(lateral_);
     sim_.add_controller(std::move(flex));
@@ -350,12 +407,25 @@ class Runner {
     next_snapshot_ = spec_.snapshot_every;
   }
 
-  /// Returns false when the run stopped early (run.stop_after_steps) after a checkpoint.
-  bool shear() {
+  /// Shears to the target strain (Finished), or stops after a checkpoint: run.stop_after_steps
+  /// reached (Stopped) or the interrupt flag raised (Interrupted).
+  ///
+  /// Checkpoints are written only where the contact lists are due for a rebuild anyway (a
+  /// resumed run rebuilds them first thing): a checkpoint, wherever the clock puts it, does not
+  /// change the trajectory, so a run is the same with or without them and a resumed run
+  /// continues bit for bit. Lists are rebuilt every few hundred steps in shear; a checkpoint
+  /// still waiting after kCheckpointWait steps is written anyway with a forced rebuild.
+  RunEnd shear() {
     const auto start = Clock::now();
     const std::uint64_t first = sim_.step_index();
-    auto last_checkpoint = Clock::now();
+    constexpr std::uint64_t kCheckpointWait = 20000;
+    std::uint64_t due_since = 0;
+    RunEnd stop = RunEnd::Finished;
     while (axial_strain() < spec_.target_strain) {
+      if (stop == RunEnd::Finished && interrupt_signal() != 0) {
+        stop = RunEnd::Interrupted;
+        checkpoint_due_ = true;
+      }
       step();
       const std::uint64_t k = sim_.step_index();
       if (k % spec_.output_every == 0) {
@@ -370,16 +440,30 @@ class Runner {
       }
       const bool by_steps = spec_.checkpoint_steps > 0 && k % spec_.checkpoint_steps == 0;
       const bool by_time = spec_.checkpoint_seconds > 0.0 &&
-                           Clock::now() - last_checkpoint > std::chrono::duration<double>(spec_.checkpoint_seconds);
-      if (by_steps || by_time) {
-        checkpoint();
-        last_checkpoint = Clock::now();
+                           Clock::now() - last_checkpoint_ > std::chrono::duration<double>(spec_.checkpoint_seconds);
+      if (stop == RunEnd::Finished && spec_.stop_after_steps > 0 && k >= spec_.stop_after_steps) {
+        stop = RunEnd::Stopped;
+        checkpoint_due_ = true;
       }
-      if (spec_.stop_after_steps > 0 && k >= spec_.stop_after_steps) {
-        if (!by_steps && !by_time) checkpoint();
-        log(fmt::format("stopped after step {} (run.stop_after_steps): resume with --resume", k));
+      if ((by_steps || by_time) && !checkpoint_due_) checkpoint_due_ = true;
+      if (!checkpoint_due_) continue;
+      if (due_since == 0) due_since = k;
+      const bool rebuild_due = sim_.contacts().needs_rebuild(sim_.particles(), sim_.walls());
+      if (!rebuild_due && k - due_since < kCheckpointWait) continue;
+      checkpoint();
+      if (!rebuild_due) sim_.contacts().request_rebuild();  // as the resumed run will
+      due_since = 0;
+      if (stop == RunEnd::Stopped) {
+        log(fmt::format("stopped at step {} (run.stop_after_steps = {}): continue with flexdem resume {}", k,
+                        spec_.stop_after_steps, dir_.string()));
         flush();
-        return false;
+        return stop;
+      }
+      if (stop == RunEnd::Interrupted) {
+        log(fmt::format("interrupted (signal {}) at step {}: checkpoint written, continue with flexdem resume {}",
+                        interrupt_signal(), k, dir_.string()));
+        flush();
+        return stop;
       }
     }
     const Row last = record(true);
@@ -394,9 +478,8 @@ class Runner {
     summary_.seconds_per_10k_steps = timed ? shear_seconds_ / static_cast<double>(summary_.shear_steps) * 1e4 : 0.0;
     summary_.sigma3_mean_shear = sigma3_rows_ ? sigma3_sum_ / static_cast<double>(sigma3_rows_) : 0.0;
     summary_.final_volumetric_strain = last.volumetric_strain;
-    std::error_code ec;
-    fs::remove(dir_ / "checkpoint.bin", ec);  // finished: nothing to resume
-    return true;
+    remove_checkpoints(dir_);  // finished: nothing to resume
+    return RunEnd::Finished;
   }
 
   // ---- checkpoints --------------------------------------------------------
@@ -404,7 +487,7 @@ class Runner {
   /// Everything that changes during shearing, listed once for saving and loading.
   /// What shapes the structure (read first on resume: the flexible boundary is rebuilt from it).
   void archive_header(Archive& a) {
-    a.tag("flexdem-checkpoint-1");
+    a.tag("flexdem-checkpoint-2");
     int dim = Dim;
     a.pod(dim);
     if (dim != Dim) throw InputError("checkpoint is of another dimension");
@@ -437,25 +520,44 @@ class Runner {
       sim_.set_requested_dt(dt);
     }
     a.pod(h0_), a.pod(v0_), a.pod(strain_rate_);
-    a.pod(consolidated_), a.pod(escape_logged_), a.pod(summary_), a.pod(table2_start_);
+    a.pod(consolidated_), a.pod(summary_), a.pod(table2_start_);
     a.pod(sigma3_sum_), a.pod(sigma3_rows_), a.pod(next_snapshot_), a.pod(snapshots_), a.pod(shear_first_step_);
     a.pod(shear_seconds_);
+    a.pod(servo_bad_), a.pod(peaks_), a.pod(peak_bound_);
+    a.str(peaks_stage_);
     a.str(log_);
     a.vec(snapshot_times_), a.vec(snapshot_files_);
+    // output cursors: the rows of series.csv and pieces.csv that belong to this state
+    std::uint64_t series_rows = series_.rows(), piece_rows = pieces_.rows();
+    a.pod(series_rows), a.pod(piece_rows);
+    series_cursor_ = series_rows;
+    pieces_cursor_ = piece_rows;
   }
 
   void checkpoint() {
-    flush();  // the CSV files on disk match the checkpoint
+    flush();  // the CSV files on disk hold at least the rows of the checkpoint
     Archive a = Archive::saver();
     archive_header(a);
     archive_state(a);
-    write_file_atomic(dir_ / "checkpoint.bin", a.bytes());
-    // Rebuild the lists now, as a resumed run will: the two continue bit for bit.
-    sim_.contacts().request_rebuild();
+    write_checkpoint(dir_, a.bytes());
+    checkpoint_due_ = false;
+    checkpointed_ = true;
+    last_checkpoint_ = Clock::now();
+  }
+
+  /// The first `rows` rows of a CSV file written before the checkpoint (a killed run may have
+  /// flushed more: those are done again).
+  static void reload_rows(CsvTable& table, const fs::path& file, std::uint64_t rows) {
+    const CsvData d = read_csv(file);
+    if (d.rows.size() < rows)
+      throw InputError(fmt::format("resume: '{}' has {} rows, the checkpoint expects at least {}", file.string(),
+                                   d.rows.size(), rows));
+    for (std::uint64_t k = 0; k < rows; ++k) table.add_row(d.rows[k]);
   }
 
   void resume() {
-    Archive a = Archive::loader(read_file(dir_ / "checkpoint.bin"));
+    const auto loaded = read_checkpoint(dir_);
+    Archive a = Archive::loader(loaded->payload);
     archive_header(a);
     // the structure of the interrupted run: the same walls, controllers and piece ids
     build_walls(spec_.height, 0.5 * spec_.width);
@@ -463,17 +565,15 @@ class Runner {
     archive_state(a);  // then its state
     sim_.initialize();
     stage_ = "shear";
-    // rows written before the checkpoint
-    const CsvData s = read_csv(dir_ / "series.csv");
-    for (const auto& row : s.rows) series_.add_row(row);
-    const CsvData pc = read_csv(dir_ / "pieces.csv");
-    for (const auto& row : pc.rows) pieces_.add_row(row);
+    reload_rows(series_, dir_ / "series.csv", series_cursor_);
+    reload_rows(pieces_, dir_ / "pieces.csv", pieces_cursor_);
     for (std::size_t k = 0; k < snapshot_times_.size(); ++k) {
       pvd_particles_.add(snapshot_times_[k], "particles_" + snapshot_files_[k] + ".vtp");
       pvd_walls_.add(snapshot_times_[k], "walls_" + snapshot_files_[k] + ".vtp");
     }
+    for (const auto& r : loaded->rejected) log("checkpoint rejected: " + r);
     log(fmt::format("resumed at step {} (axial strain {:.5f}) from {}", sim_.step_index(), axial_strain(),
-                    (dir_ / "checkpoint.bin").string()));
+                    loaded->file.string()));
   }
 
   // ---- measurements -------------------------------------------------------
@@ -512,13 +612,13 @@ class Runner {
         ++beyond;
         continue;
       }
-      if (n == 0 && !escape_logged_) {
+      if (n == 0) {
         double rh2 = 0.0;
         for (int d = 0; d < Dim - 1; ++d) rh2 += x[d] * x[d];
-        escape_logged_ = true;
-        log(fmt::format("ESCAPE at step {}: particle {} (r = {:.4g} m) at horizontal distance {:.6g} m from the "
-                        "axis, axial {:.6g} m (platens {:.6g} .. {:.6g} m), touching no wall",
-                        sim_.step_index(), p.id[i], p.radius[i], std::sqrt(rh2), x[Dim - 1], z0, z1));
+        escape_note_ = fmt::format("particle {} (r = {:.4g} m) is outside the boundary, touching no wall: at "
+                                   "horizontal distance {:.6g} m from the axis, axial {:.6g} m (platens {:.6g} .. "
+                                   "{:.6g} m)",
+                                   p.id[i], p.radius[i], std::sqrt(rh2), x[Dim - 1], z0, z1);
       }
       ++n;
     }
@@ -544,6 +644,8 @@ class Runner {
         stage_ == "shear" && mean_p > 0.0 ? strain_rate_ * d50_ * std::sqrt(density() / mean_p) : 0.0;
     const std::size_t esc = escaped();
     summary_.escaped_particles = std::max(summary_.escaped_particles, esc);
+    if (esc > 0) fail(fmt::format("{} escaped particle(s); {}", esc, escape_note_));
+    if (stage_ == "shear") check_servo(r.sigma3);
     summary_.inertial_number_max = std::max(summary_.inertial_number_max, inertial);
     if (stage_ == "shear" && r.q > summary_.peak_q) {
       summary_.peak_q = r.q;
@@ -567,8 +669,8 @@ class Runner {
     return r;
   }
 
-  void snapshot() {
-    if (!spec_.vtk) return;
+  void snapshot(bool always = false) {
+    if (!spec_.vtk && !always) return;
     const auto& p = sim_.particles();
     std::vector<double> contacts(p.n_local, 0.0);
     sim_.contacts().for_each_particle_contact(p, [&](std::size_t i, std::size_t j, double, const auto&) {
@@ -589,8 +691,84 @@ class Runner {
   }
 
   void step() {
+    if (stage_ != "shear" && interrupt_signal() != 0) throw Interrupted{};
     sim_.step();
-    if (sim_.step_index() % spec_.output_every == 0 && stage_ != "shear") record(false);
+    const std::uint64_t k = sim_.step_index();
+    if (k % spec_.stability_every == 0) check_stability();
+    if (k % spec_.output_every == 0 && stage_ != "shear") record(false);
+  }
+
+  // ---- instability --------------------------------------------------------
+
+  /// The bounds of engine/stability.hpp from the loading. Velocity scale: sqrt(sigma3 / rho),
+  /// the one of the inertial number (a quasi-static test stays far below it), or the platen
+  /// speed if that is larger; a particle that crosses half the Verlet skin in one step is
+  /// caught too (its contacts would be missed).
+  StabilityBounds stability_bounds() const {
+    const double v_load = std::max(std::sqrt(spec_.sigma3 / density()), 0.5 * strain_rate_ * h0_);
+    const double v_skin = 0.5 * sim_.contacts().skin() / sim_.dt();
+    return StabilityBounds{.max_speed = std::min(spec_.speed_factor * v_load, v_skin),
+                           .max_overlap = spec_.max_overlap, .max_wall_overlap = spec_.max_wall_overlap};
+  }
+
+  void check_stability() {
+    if (stage_ != peaks_stage_) log_peaks();
+    const StabilityBounds b = stability_bounds();
+    if (auto why = find_instability(sim_, b, &peaks_)) fail(*why);
+    peak_bound_ = b;
+    // walls run away: the platens crossed or left the specimen far behind
+    const double gap = platen_gap(sim_.walls(), platen_ids_);
+    if (!(gap > 0.0 && gap < 4.0 * wall_height_))
+      fail(fmt::format("servo diverging: the platens (wall pieces {} and {}) are {:.6g} m apart, the specimen "
+                       "was {:.6g} m high",
+                       platen_ids_.bottom, platen_ids_.top, gap, wall_height_));
+  }
+
+  /// Shear: the lateral boundary must hold sigma3; far off at servo_checks records in a row
+  /// (a boundary that lost its particles or oscillates) is a diverging servo.
+  void check_servo(double sigma3) {
+    if (std::abs(sigma3 / spec_.sigma3 - 1.0) <= spec_.servo_error) {
+      servo_bad_ = 0;
+      return;
+    }
+    if (++servo_bad_ < spec_.servo_checks) return;
+    const auto pieces = lateral_->pieces(sim_.walls(), sim_.contacts(), sim_.particles());
+    const PiecePressure* worst = nullptr;
+    for (const auto& pc : pieces)
+      if (!worst || std::abs(pc.pressure - spec_.sigma3) > std::abs(worst->pressure - spec_.sigma3)) worst = &pc;
+    fail(fmt::format("servo diverging: lateral pressure {:.6g} kPa against sigma3 = {:.6g} kPa (off by more than "
+                     "{:.0f}%) at {} records in a row{}",
+                     sigma3 / 1e3, spec_.sigma3 / 1e3, 100.0 * spec_.servo_error, servo_bad_,
+                     worst ? fmt::format("; worst lateral piece {} at {:.6g} kPa (z = {:.6g} m)", worst->piece,
+                                         worst->pressure / 1e3, worst->z_center)
+                           : std::string()));
+  }
+
+  /// The margins of the stage that ended: the largest speed and overlaps against their bounds.
+  void log_peaks() {
+    if (!peaks_stage_.empty())
+      log(fmt::format("stability ({}): largest speed {:.3g} m/s (bound {:.3g}), overlap {:.3g} of the radius "
+                      "(bound {:.3g}), wall overlap {:.3g} (bound {:.3g})",
+                      peaks_stage_, peaks_.speed, peak_bound_.max_speed, peaks_.overlap, peak_bound_.max_overlap,
+                      peaks_.wall_overlap, peak_bound_.max_wall_overlap));
+    peaks_ = {};
+    peaks_stage_ = stage_;
+  }
+
+  /// Stops the run: the cause in log.txt and error.txt, a final snapshot for ParaView.
+  [[noreturn]] void fail(const std::string& why) {
+    const std::string msg = fmt::format("unstable at step {} ({}): {}", sim_.step_index(), stage_, why);
+    log("UNSTABLE: " + msg);
+    std::string where;
+    try {
+      snapshot(true);
+      where = fmt::format("; final snapshot {}", (dir_ / "vtk" / "particles.pvd").string());
+    } catch (const std::exception& e) {
+      where = fmt::format("; no final snapshot ({})", e.what());
+    }
+    flush();
+    write_file_atomic(dir_ / "error.txt", msg + where + "\n");
+    throw SimulationError(msg + where);
   }
 
   void report(double fraction) {
@@ -610,6 +788,7 @@ class Runner {
   }
 
   void finish() {
+    log_peaks();
     const auto& W = sim_.walls();
     summary_.steps = sim_.step_index();
     summary_.sigma3_piece_mean_start = table2_start_.mean;
@@ -702,8 +881,15 @@ class Runner {
   double strain_rate_ = 0.0;
   double rmin_ = 0.0, d50_ = 0.0, h0_ = 0.0, v0_ = 0.0, last_worst_ = 0.0;
   bool consolidated_ = false;
-  bool escape_logged_ = false;
-  bool resume_ = false;
+  RunOptions opt_;
+  std::string escape_note_;
+  std::uint64_t servo_bad_ = 0;
+  double wall_height_ = 0.0;  // [m] platen gap when the walls were built
+  StabilityPeaks peaks_;       // of the stage peaks_stage_
+  StabilityBounds peak_bound_;
+  std::string peaks_stage_;
+  std::uint64_t series_cursor_ = 0, pieces_cursor_ = 0;
+  bool checkpoint_due_ = false, checkpointed_ = false;
   double replace_position_ = 0.0, replace_left_ = 0.0;  // lateral walls at replacement [m]
   double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0;
   std::size_t sigma3_rows_ = 0;
@@ -722,16 +908,21 @@ class Runner {
   CsvTable pieces_{{"step", "axial_strain", "piece", "z_center", "pressure", "side", "in_contact"}};
   PvdCollection pvd_particles_, pvd_walls_;
   int snapshots_ = 0;
-  Clock::time_point t_start_, last_flush_;
+  Clock::time_point t_start_, last_flush_, last_checkpoint_;
 };
 
 }  // namespace
 
-CompressionSummary run_compression_test(const CompressionSpec& spec, const fs::path& run_dir,
-                                        const std::string& resolved_config, const ProgressFn& progress,
-                                        bool resume) {
-  if (spec.dimension == 2) return Runner<2>(spec, run_dir, progress, resume).run(resolved_config);
-  if (spec.dimension == 3) return Runner<3>(spec, run_dir, progress, resume).run(resolved_config);
+RunResult run_compression_test(const CompressionSpec& spec, const fs::path& run_dir, const std::string& resolved_config,
+                               const ProgressFn& progress, const RunOptions& options) {
+  if (spec.dimension == 2) return Runner<2>(spec, run_dir, progress, options).run(resolved_config);
+  if (spec.dimension == 3) return Runner<3>(spec, run_dir, progress, options).run(resolved_config);
+  throw InputError(fmt::format("run.dimension = {} is not allowed: choose 2 or 3", spec.dimension));
+}
+
+void check_compression_spec(const CompressionSpec& spec) {
+  if (spec.dimension == 2) return check_spec<2>(spec);
+  if (spec.dimension == 3) return check_spec<3>(spec);
   throw InputError(fmt::format("run.dimension = {} is not allowed: choose 2 or 3", spec.dimension));
 }
 

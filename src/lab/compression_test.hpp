@@ -10,6 +10,7 @@
 //                at their current position, re-equilibrated with servoed platens
 //   shear        platens at strain_rate * H0 / 2 each towards the centre, the
 //                lateral boundary holding sigma3, to the target axial strain
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -73,6 +74,13 @@ struct CompressionSpec {
   double checkpoint_seconds = 120.0;   // wall-clock seconds between checkpoints in shear (0: never)
   std::uint64_t checkpoint_steps = 0;  // or every this many steps (0: by time only)
   std::uint64_t stop_after_steps = 0;  // stop (with a checkpoint) after this step (0: run to the end)
+  // instability detection (engine/stability.hpp), every stability_every steps
+  std::uint64_t stability_every = 100;
+  double max_overlap = 0.5;            // particle-particle overlap / smaller radius
+  double max_wall_overlap = 4.0;       // particle-wall overlap / radius (a soft wall lets centres sink past it)
+  double speed_factor = 20.0;          // speed bound = factor x the loading's velocity scale
+  double servo_error = 0.5;            // shear: lateral pressure off sigma3 by this fraction ...
+  std::uint64_t servo_checks = 10;     // ... at this many records in a row: the servo diverges
 };
 
 struct CompressionSummary {
@@ -92,14 +100,48 @@ struct CompressionSummary {
   std::size_t active_pieces = 0;       // 2D chain: segments left at the end
 };
 
+/// How a call of run_compression_test ended (not a failure: those throw).
+enum class RunEnd {
+  Finished,     // summary.json written, checkpoints removed
+  Stopped,      // run.stop_after_steps reached: checkpoint written
+  Interrupted,  // the interrupt flag was raised (SIGINT/SIGTERM): checkpoint written if shearing
+};
+
+struct RunOptions {
+  bool resume = false;  // continue from the run folder's last good checkpoint
+  bool force = false;   // write into a folder that holds an earlier run (its outputs are removed first)
+  /// Polled every step; non-zero (the signal number) asks the run to write a checkpoint at the
+  /// next list rebuild and return RunEnd::Interrupted. Set from a signal handler.
+  const std::atomic<int>* interrupt = nullptr;
+};
+
+struct RunResult {
+  CompressionSummary summary;
+  RunEnd end = RunEnd::Finished;
+  bool checkpointed = false;  // a checkpoint to resume from was written
+  std::uint64_t step = 0;     // the last step done
+};
+
 /// Receives progress: stage, axial strain, steps per second, fraction done of the stage.
 using ProgressFn = std::function<void(std::string_view stage, double axial_strain, std::uint64_t step, double fraction)>;
 
 /// Runs the whole test and writes the run folder (SPEC section 7).
-/// `resolved_config` is written as config.toml. With `resume`, continues from
-/// run_dir/checkpoint.bin (written every checkpoint_seconds during shearing).
-CompressionSummary run_compression_test(const CompressionSpec& spec, const std::filesystem::path& run_dir,
-                                        const std::string& resolved_config, const ProgressFn& progress = {},
-                                        bool resume = false);
+/// `resolved_config` is written as config.toml. With `resume`, continues from the last good
+/// checkpoint of run_dir (io/checkpoint_file.hpp; written every checkpoint_seconds or
+/// checkpoint_steps during shearing, always at a list rebuild so that checkpoints do not change
+/// the trajectory). Throws InputError for bad input (before anything is written), and
+/// SimulationError when the run becomes unstable (after a final snapshot).
+RunResult run_compression_test(const CompressionSpec& spec, const std::filesystem::path& run_dir,
+                               const std::string& resolved_config, const ProgressFn& progress,
+                               const RunOptions& options);
+inline CompressionSummary run_compression_test(const CompressionSpec& spec, const std::filesystem::path& run_dir,
+                                               const std::string& resolved_config, const ProgressFn& progress = {},
+                                               bool resume = false) {
+  return run_compression_test(spec, run_dir, resolved_config, progress, RunOptions{.resume = resume}).summary;
+}
+
+/// Bad input found before anything is written: InputError naming the key (a user dt above
+/// the stable step, a missing specimen.file, particles too large for the specimen).
+void check_compression_spec(const CompressionSpec& spec);
 
 }  // namespace flexdem

@@ -9,4 +9,8 @@ namespace flexdem {
 /// are reported by cfg.check_unknown_keys() afterwards.
 CompressionSpec read_compression_spec(ConfigReader& cfg);
 
+/// The lowest porosity radius expansion can reach (random close packing) for radii uniform in
+/// [rmin, ratio rmin]: specimen.porosity below it is refused.
+double min_porosity(int dimension, double radius_ratio);
+
 }  // namespace flexdem

@@ -113,7 +113,7 @@ std::string strip_study(const std::string& resolved) {
     if (line.starts_with("[")) {
       std::string name = line;
       name.erase(0, name.find_first_not_of('['));
-      name = name.substr(0, name.find(']'));
+      if (const auto end = name.find(']'); end != std::string::npos) name.resize(end);
       skipping = name == "study" || name.starts_with("study.");
     }
     if (!skipping) out += line + "\n";
