@@ -42,7 +42,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return 0;  // refused with a message: fine
   }
   try {
-    auto again = flexdem::ConfigReader::from_string(resolved, "resolved.toml");
+    auto again = flexdem::ConfigReader::from_string(resolved, "fuzz.toml");  // the same name: it heads the text
     if (resolve(again) != resolved) {
       std::fprintf(stderr, "resolved config does not round-trip:\n%s\n", resolved.c_str());
       std::abort();

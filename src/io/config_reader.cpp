@@ -251,6 +251,69 @@ bool in_range(double v, const Range& r) {
 
 [[noreturn]] void fail(const std::string& what) { throw InputError("config error: " + what); }
 
+/// Well-formed UTF-8 (no overlong forms, surrogates or code points past U+10FFFF).
+bool valid_utf8(std::string_view s) {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto b = static_cast<unsigned char>(s[i]);
+    const std::size_t n = b < 0x80 ? 1 : (b >> 5) == 0x6 ? 2 : (b >> 4) == 0xE ? 3 : (b >> 3) == 0x1E ? 4 : 0;
+    if (n == 0 || i + n > s.size()) return false;
+    std::uint32_t cp = n == 1 ? b : b & (0x7F >> n);
+    for (std::size_t k = 1; k < n; ++k) {
+      const auto c = static_cast<unsigned char>(s[i + k]);
+      if ((c & 0xC0) != 0x80) return false;
+      cp = (cp << 6) | (c & 0x3F);
+    }
+    static constexpr std::uint32_t kMin[5] = {0, 0, 0x80, 0x800, 0x10000};
+    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
+    i += n;
+  }
+  return true;
+}
+
+struct TextPosition {
+  std::size_t line = 1, column = 1;
+};
+
+/// The first non-ASCII character outside strings and comments, where TOML 1.0 allows none. toml++
+/// 3.3 must not see one there: its whitespace test reaches __builtin_unreachable for most
+/// non-ASCII code points (found by fuzz/config_fuzz.cpp, e.g. "dim\u00e9 = 2").
+std::optional<TextPosition> stray_non_ascii(std::string_view t) {
+  TextPosition at;
+  enum class In { Code, Comment, Basic, Literal, MultiBasic, MultiLiteral } in = In::Code;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    const char c = t[i];
+    const auto rest = t.substr(i);
+    switch (in) {
+      case In::Code:
+        if (static_cast<unsigned char>(c) >= 0x80) return at;
+        if (c == '#') in = In::Comment;
+        else if (rest.starts_with("\"\"\"")) in = In::MultiBasic, i += 2, at.column += 2;
+        else if (rest.starts_with("'''")) in = In::MultiLiteral, i += 2, at.column += 2;
+        else if (c == '"') in = In::Basic;
+        else if (c == '\'') in = In::Literal;
+        break;
+      case In::Comment:
+        if (c == '\n') in = In::Code;
+        break;
+      case In::Basic:
+      case In::MultiBasic:
+        if (c == '\\' && i + 1 < t.size() && t[i + 1] != '\n') ++i, ++at.column;  // an escape: skip the next
+        else if (in == In::Basic && (c == '"' || c == '\n')) in = In::Code;
+        else if (in == In::MultiBasic && rest.starts_with("\"\"\"")) in = In::Code, i += 2, at.column += 2;
+        break;
+      case In::Literal:
+        if (c == '\'' || c == '\n') in = In::Code;
+        break;
+      case In::MultiLiteral:
+        if (rest.starts_with("'''")) in = In::Code, i += 2, at.column += 2;
+        break;
+    }
+    if (t[i] == '\n') at = {at.line + 1, 1};
+    else if ((static_cast<unsigned char>(t[i]) & 0xC0) != 0x80) ++at.column;  // count code points
+  }
+  return std::nullopt;
+}
+
 void check_range(std::string_view key, double v, const Range& r, std::string_view unit = {}) {
   if (!in_range(v, r))
     fail(fmt::format("{} = {}{} is out of range: {}", key, format_number(v), with_unit(unit), describe_range(r, unit)));
@@ -370,8 +433,9 @@ struct ConfigReader::Impl {
                                       [&](const std::string& o) { return is_prefix_or_equal(o, key); });
     std::string msg = fmt::format("unknown key '{}' {}", key,
                                   from_set ? std::string("set by --set") : "in " + source);
-    // Climb to the nearest table that has known keys, and show those.
-    const auto segs = split_key(key);
+    // Climb to the nearest table that has known keys, and show those. An empty key ("" = 1,
+    // found by fuzzing) is one empty part.
+    const auto segs = key.empty() ? std::vector<std::string>{""} : split_key(key);
     for (std::size_t depth = segs.size() - 1;; --depth) {
       const std::string parent = join_key(segs, depth);
       const auto names = known_children(parent);
@@ -471,6 +535,10 @@ ConfigReader ConfigReader::from_file(const std::filesystem::path& path) {
 
 ConfigReader ConfigReader::from_string(std::string_view toml_text, std::string source_name) {
   auto impl = std::make_unique<Impl>();
+  if (const auto at = stray_non_ascii(toml_text))
+    fail(fmt::format("cannot parse {}:{}:{}: a non-ASCII character outside a string or comment (keys and values "
+                     "other than strings are ASCII in TOML)",
+                     source_name, at->line, at->column));
   try {
     impl->root = toml::parse(toml_text, std::string_view(source_name));
   } catch (const toml::parse_error& e) {
@@ -485,6 +553,7 @@ void ConfigReader::apply_override(std::string_view assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string_view::npos)
     fail(fmt::format("--set '{}' must be key=value", assignment));
+  if (!valid_utf8(assignment)) fail("--set: the assignment is not valid UTF-8 text");
   const std::string_view key = trim(assignment.substr(0, eq));
   const std::string_view text = trim(assignment.substr(eq + 1));
   if (key.empty()) fail(fmt::format("--set '{}' has an empty key", assignment));
@@ -492,6 +561,11 @@ void ConfigReader::apply_override(std::string_view assignment) {
   for (auto& s : segs) {
     s = std::string(trim(s));
     if (s.empty()) fail(fmt::format("--set '{}': key '{}' has an empty part", assignment, key));
+    const bool bare = std::all_of(s.begin(), s.end(), [](char c) {
+      return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
+    });
+    if (!bare)
+      fail(fmt::format("--set '{}': key part '{}' may hold only letters, digits, '_' and '-'", assignment, s));
   }
   const std::string clean_key = join_key(segs, segs.size());
 
@@ -499,7 +573,7 @@ void ConfigReader::apply_override(std::string_view assignment) {
   toml::table parsed;
   bool ok = false;
   std::string parse_error;
-  if (text.find_first_of("\r\n") == std::string_view::npos) {
+  if (text.find_first_of("\r\n") == std::string_view::npos && !stray_non_ascii(text)) {
     try {
       parsed = toml::parse(std::string("v = ") + std::string(text));
       ok = parsed.size() == 1 && parsed.get("v");

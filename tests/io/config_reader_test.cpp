@@ -436,3 +436,39 @@ TEST(ConfigReader, ParseErrorNamesTheSourceLineAndColumn) {
 
 }  // namespace
 }  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+TEST(ConfigReader, NonAsciiOutsideStringsIsRefusedWithItsPositionAndAllowedInStringsAndComments) {
+  try {
+    (void)ConfigReader::from_string("# Mod\u00e8le\n[run]\ndim\u00e9 = 2\n", "c.toml");
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("c.toml:3:4: a non-ASCII character outside a string"), std::string::npos)
+        << e.what();
+  }
+  auto ok = ConfigReader::from_string("# Mod\u00e8le \"\n[specimen]\nfile = \"sp\u00e9c \\\" \u00e9.csv\"\nx = '\u00e9'\n"
+                                      "y = \"\"\"\n\u00e9\"\"\"\n");
+  EXPECT_EQ(ok.get_string("specimen.file", ""), "sp\u00e9c \" \u00e9.csv");
+  auto cfg = ConfigReader::from_string("");
+  cfg.apply_override("specimen.file=sp\u00e9c.csv");  // not TOML: a bare word
+  EXPECT_EQ(cfg.get_string("specimen.file", ""), "sp\u00e9c.csv");
+}
+
+}  // namespace
+}  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+TEST(ConfigReader, InputsTheFuzzerFoundAreRefusedCleanly) {
+  auto empty_key = ConfigReader::from_string("\"\" = 13\n");
+  EXPECT_THROW(empty_key.check_unknown_keys(), InputError);
+  auto cfg = ConfigReader::from_string("");
+  EXPECT_THROW(cfg.apply_override("study.a{3=1"), InputError);               // not a bare key
+  EXPECT_THROW(cfg.apply_override(std::string("run.x=\xff\xfe")), InputError);  // not UTF-8
+}
+
+}  // namespace
+}  // namespace flexdem
