@@ -8,47 +8,73 @@
 namespace flexdem {
 
 namespace {
+/// |x| with the sign bit cleared (as std::abs), per lane.
+template <class T>
+[[gnu::always_inline]] inline T magnitude(const T& x) {
+  if constexpr (simd::lanes<T> == 1) {
+    return std::abs(x);
+  } else {
+    typedef long long bits __attribute__((vector_size(sizeof(T))));
+    return reinterpret_cast<T>(reinterpret_cast<bits>(x) & (bits{} + 0x7fffffffffffffffLL));
+  }
+}
 /// Local damping of one component: -alpha |F| sign(v) (PFC; zero while v = 0). Branch-free.
-inline double damped(double f, double v, double alpha) {
-  const double s = static_cast<double>(v > 0.0) - static_cast<double>(v < 0.0);
-  return f - alpha * std::abs(f) * s;
+template <class T>
+[[gnu::always_inline]] inline T damped(const T& f, const T& v, double alpha) {
+  const T zero = simd::splat<T>(0.0), one = simd::splat<T>(1.0);
+  const T s = simd::select(v > zero, one, zero) - simd::select(v < zero, one, zero);
+  return f - alpha * magnitude(f) * s;
+}
+
+/// Particles [i, i + lanes<T>), none fixed: every lane the IEEE operations of the one-lane case.
+template <class T, int Dim>
+[[gnu::always_inline]] inline void advance_lanes(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s,
+                                                 double dt, std::size_t i) {
+  constexpr int RD = kRotDim<Dim>;
+  constexpr int L = simd::lanes<T>;
+  const double alpha = s.local_damping;
+  auto gather = [&](auto value) { return simd::make<T>([&](int l) { return value(i + static_cast<std::size_t>(l)); }); };
+  auto scatter = [&](const T& x, auto dest) {
+    for (int l = 0; l < L; ++l) dest(i + static_cast<std::size_t>(l)) = simd::lane(x, l);
+  };
+  const T m = gather([&](std::size_t k) { return p.mass[k]; });
+  const T inv_m = simd::splat<T>(1.0) / m;
+  const T inv_i = simd::splat<T>(1.0) / gather([&](std::size_t k) { return p.inertia[k]; });
+  for (int d = 0; d < Dim; ++d) {
+    const T f = gather([&](std::size_t k) { return p.force[k][d]; }) + m * s.gravity[d];
+    T v = gather([&](std::size_t k) { return p.velocity[k][d]; });
+    v += damped(f, v, alpha) * inv_m * dt;
+    const T x = gather([&](std::size_t k) { return p.position[k][d]; }) + v * dt;
+    scatter(v, [&](std::size_t k) -> double& { return p.velocity[k][d]; });
+    scatter(x, [&](std::size_t k) -> double& { return p.position[k][d]; });
+  }
+  for (int d = 0; d < RD; ++d) {
+    T w = gather([&](std::size_t k) { return p.omega[k][d]; });
+    w += damped(gather([&](std::size_t k) { return p.moment[k][d]; }), w, alpha) * inv_i * dt;
+    const T a = gather([&](std::size_t k) { return p.rotation[k][d]; }) + w * dt;
+    scatter(w, [&](std::size_t k) -> double& { return p.omega[k][d]; });
+    scatter(a, [&](std::size_t k) -> double& { return p.rotation[k][d]; });
+  }
 }
 
 template <int Dim>
 void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, SlotRange r) {
-  constexpr int RD = kRotDim<Dim>;
-  const double alpha = s.local_damping;
-  const Vec<Dim> g = s.gravity;
+  constexpr int L = simd::kWidth;
   const int* fixed = p.fixed.data();
-  const double* mass = p.mass.data();
-  const double* inertia = p.inertia.data();
-  const Vec<Dim>* force = p.force.data();
-  const Rot<Dim>* moment = p.moment.data();
-  Vec<Dim>* vel = p.velocity.data();
-  Vec<Dim>* pos = p.position.data();
-  Rot<Dim>* omega = p.omega.data();
-  Rot<Dim>* rot = p.rotation.data();
-  for (std::size_t i = r.first; i < r.last; ++i) {
-    if (fixed[i]) continue;
-#if FLEXDEM_SIMD
-    // Both reciprocals in one (two-lane) division.
-    typedef double two __attribute__((vector_size(16)));
-    const two inv = two{1.0, 1.0} / two{mass[i], inertia[i]};
-    const double inv_m = inv[0], inv_i = inv[1];
-#else
-    const double inv_m = 1.0 / mass[i];
-    const double inv_i = 1.0 / inertia[i];
-#endif
-    for (int d = 0; d < Dim; ++d) {
-      const double f = force[i][d] + mass[i] * g[d];
-      vel[i][d] += damped(f, vel[i][d], alpha) * inv_m * dt;
-      pos[i][d] += vel[i][d] * dt;
+  std::size_t i = r.first;
+  // kWidth particles at a time; a block with a fixed particle one by one (fixed ones skipped).
+  for (; i + L <= r.last; i += L) {
+    int any_fixed = 0;
+    for (int l = 0; l < L; ++l) any_fixed |= fixed[i + static_cast<std::size_t>(l)];
+    if (!any_fixed) {
+      advance_lanes<simd::wide>(p, s, dt, i);
+      continue;
     }
-    for (int d = 0; d < RD; ++d) {
-      omega[i][d] += damped(moment[i][d], omega[i][d], alpha) * inv_i * dt;
-      rot[i][d] += omega[i][d] * dt;
-    }
+    for (int l = 0; l < L; ++l)
+      if (!fixed[i + static_cast<std::size_t>(l)]) advance_lanes<double>(p, s, dt, i + static_cast<std::size_t>(l));
   }
+  for (; i < r.last; ++i)
+    if (!fixed[i]) advance_lanes<double>(p, s, dt, i);
 }
 }  // namespace
 
