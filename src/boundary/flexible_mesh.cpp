@@ -453,6 +453,22 @@ std::vector<std::pair<double, double>> FlexibleMesh::profile(const Walls<3>& w) 
   return out;
 }
 
+std::size_t FlexibleMesh::folded_pieces(const Walls<3>& w) const {
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  std::size_t folded = 0;
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
+    const auto& tn = tri_nodes_[t];
+    const Vec3& a = w.node_position(nodes_[tn[0]]);
+    const Vec3& b = w.node_position(nodes_[tn[1]]);
+    const Vec3& c = w.node_position(nodes_[tn[2]]);
+    const double ta = std::atan2(a[1], a[0]);
+    const auto dtheta = [&](const Vec3& p) { return std::remainder(std::atan2(p[1], p[0]) - ta, 2.0 * kPi); };
+    const double tb = dtheta(b), tc = dtheta(c);
+    if (!(tb * (c[2] - a[2]) - tc * (b[2] - a[2]) > 0.0)) ++folded;
+  }
+  return folded;
+}
+
 double FlexibleMesh::max_min_radial_displacement(const Walls<3>& w) const {
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
   for (int k = bottom_; k <= top_; ++k)

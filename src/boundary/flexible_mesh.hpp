@@ -98,6 +98,10 @@ class FlexibleMesh final : public LateralBoundary<3> {
   bool contains(const Walls<3>& w, const Vec3& x) const override;
   /// (mean axial coordinate, mean horizontal radius) of each active node ring, bottom to top.
   std::vector<std::pair<double, double>> profile(const Walls<3>& w) const override;
+  /// Active triangles whose image in the (R theta, z) plane of the cylinder is not
+  /// anticlockwise. With none, the mesh is a graph r(theta, z) over the cylinder: closed
+  /// (with the caps) and free of self-intersections.
+  std::size_t folded_pieces(const Walls<3>& w) const override;
 
   // Mesh inspection.
   const FlexibleMeshSpec& spec() const { return spec_; }

@@ -59,6 +59,9 @@ class LateralBoundary : public WallController<Dim> {
   /// Horizontal distance of the boundary from the axis at its nodes / bins, for the
   /// bulge measure and the boundary shape plots: (axial coordinate, radius or x) pairs.
   virtual std::vector<std::pair<double, double>> profile(const Walls<Dim>& w) const = 0;
+  /// Pieces folded over their neighbours (the boundary no longer a simple surface); 0 for
+  /// boundaries that cannot fold.
+  virtual std::size_t folded_pieces(const Walls<Dim>& /*w*/) const { return 0; }
 
   ServoSettings servo;  // target sigma3, alpha_r, d50, kn_wall
   PlatenIds<Dim> platens;

@@ -41,6 +41,9 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+// Fewer particle diameters squared per triangle than this draws a warning.
+constexpr double kWsaMinPerTriangle = 4.0;
+
 struct PieceStats {
   double mean = 0.0, std = 0.0;
   std::size_t count = 0;
@@ -354,16 +357,33 @@ class Runner {
     } else {
       if (spec_.boundary == BoundaryKind::Flexible)
         throw InputError("test.boundary = \"flexible\" is the 2D chain: in 3D choose rigid, wra or wsa");
+      const bool wsa_stable = spec_.boundary == BoundaryKind::Wsa && spec_.wsa_stabilised;
       flex = std::make_unique<FlexibleMesh>(FlexibleMesh::build(
           W,
           FlexibleMeshSpec{.layers = spec_.layers, .nodes_per_ring = spec_.nodes_per_ring,
                            .radius_m = replace_position_,
                            .servo = spec_.boundary == BoundaryKind::Wra ? MeshServo::Ring : MeshServo::Triangle,
-                           .weights = spec_.weights},
+                           .weights = spec_.weights,
+                           .project_normal = wsa_stable,
+                           .overlap_guard = wsa_stable ? spec_.wsa_overlap_guard : 0.0,
+                           .stiffness_weights = wsa_stable},
           platen_ids_, servo_settings()));
       if (announce)
         log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
                         replace_position_, 100.0 * FlexibleMesh::area_loss(spec_.nodes_per_ring)));
+      if (announce && spec_.boundary == BoundaryKind::Wsa) {
+        // Appendix A: WSA needs enough particles per triangle, or triangles without contact
+        // fold the membrane between the particles.
+        const auto* mesh = static_cast<const FlexibleMesh*>(flex.get());
+        const double per_triangle = mesh->area(W) / static_cast<double>(mesh->active_triangle_count()) /
+                                    (d50_ * d50_);
+        log(fmt::format("replace: WSA with {:.1f} particle diameters squared per triangle{}", per_triangle,
+                        per_triangle < kWsaMinPerTriangle
+                            ? fmt::format(" (below {}: the membrane may fold between particles; the paper uses "
+                                          "WSA only with many particles: use wra or fewer nodes)",
+                                          kWsaMinPerTriangle)
+                            : ""));
+      }
     }
     for (PieceId id : rigid_->walls_ids()) W.retire(id);
     sim_.remove_controller(rigid_);
@@ -644,6 +664,7 @@ class Runner {
         stage_ == "shear" && mean_p > 0.0 ? strain_rate_ * d50_ * std::sqrt(density() / mean_p) : 0.0;
     const std::size_t esc = escaped();
     summary_.escaped_particles = std::max(summary_.escaped_particles, esc);
+    summary_.folded_pieces_max = std::max(summary_.folded_pieces_max, lateral_->folded_pieces(W));
     if (esc > 0) fail(fmt::format("{} escaped particle(s); {}", esc, escape_note_));
     if (stage_ == "shear") check_servo(r.sigma3);
     summary_.inertial_number_max = std::max(summary_.inertial_number_max, inertial);
@@ -811,6 +832,9 @@ class Runner {
     for (const auto& e : events) log_ += "boundary: " + e + "\n";
     log_ += fmt::format("servo clamp active on {} steps (lateral), {} steps (platens)\n", lateral_->clamped_steps,
                         platens_->clamped_steps);
+    if constexpr (Dim == 3)
+      if (const auto* mesh = dynamic_cast<const FlexibleMesh*>(lateral_); mesh && mesh->guarded_steps > 0)
+        log_ += fmt::format("overlap guard held {} node-steps\n", mesh->guarded_steps);
     const auto& pr = sim_.profile();
     for (std::size_t s = 0; s < static_cast<std::size_t>(Stage::Count); ++s)
       log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));
@@ -831,6 +855,7 @@ class Runner {
         .set("final_axial_strain", axial_strain())
         .set("final_volumetric_strain", summary_.final_volumetric_strain)
         .set("escaped_particles", summary_.escaped_particles)
+        .set("folded_pieces_max", summary_.folded_pieces_max)
         .set("beyond_wall_max", summary_.beyond_wall_max)
         .set("steps", summary_.steps)
         .set("shear_steps", summary_.shear_steps)
@@ -841,6 +866,7 @@ class Runner {
         .set("boundary_bulge", summary_.bulge)
         .set("layers", spec_.layers)
         .set("nodes_per_ring", spec_.nodes_per_ring)
+        .set("wsa_stabilised", spec_.wsa_stabilised)
         .set("dt", sim_.dt())
         .set("rmin", rmin_)
         .set("d50", d50_)
@@ -856,6 +882,7 @@ class Runner {
                                   "  peak q                   {:10.4f} kPa at axial strain {:.4f}\n"
                                   "  final volumetric strain  {:10.6f}\n"
                                   "  escaped particles        {:10d}  (centres past a wall but held by it: {})\n"
+                                  "  boundary bulge           {:10.4g} m  (folded pieces, most at once: {})\n"
                                   "  steps                    {:10d}  ({:.3f} s per 10,000 steps in shear)\n"
                                   "  max inertial number      {:10.3g}\n",
                                   FLEXDEM_VERSION, Dim, boundary_name(spec_.boundary), sim_.particles().n_local,
@@ -865,7 +892,7 @@ class Runner {
                                   summary_.sigma3_piece_mean_end / 1e3, summary_.sigma3_piece_std_end / 1e3,
                                   summary_.peak_q / 1e3, summary_.axial_strain_at_peak,
                                   summary_.final_volumetric_strain, summary_.escaped_particles, summary_.beyond_wall_max,
-                                  summary_.steps,
+                                  summary_.bulge, summary_.folded_pieces_max, summary_.steps,
                                   summary_.seconds_per_10k_steps, summary_.inertial_number_max));
     flush();
   }

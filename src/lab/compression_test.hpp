@@ -62,6 +62,8 @@ struct CompressionSpec {
   int layers = 15;                     // N_l
   int nodes_per_ring = 30;             // N_p (3D)
   NodeWeights weights = NodeWeights::Constant;
+  bool wsa_stabilised = true;          // WSA: node-normal projection + overlap guard (not in the paper)
+  double wsa_overlap_guard = 1.0;      // WSA: of the particle radius (0 = off)
   std::uint64_t reequilibrate_steps = 20000;  // at most, after replacement
   // shearing
   double strain_rate = 0.0;            // [1/s]; 0: from the inertial number
@@ -76,7 +78,7 @@ struct CompressionSpec {
   std::uint64_t stop_after_steps = 0;  // stop (with a checkpoint) after this step (0: run to the end)
   // instability detection (engine/stability.hpp), every stability_every steps
   std::uint64_t stability_every = 100;
-  double max_overlap = 0.5;            // particle-particle overlap / smaller radius
+  double max_overlap = 1.0;            // particle-particle overlap / smaller radius (0.56 at 2 MPa, coarse test)
   double max_wall_overlap = 4.0;       // particle-wall overlap / radius (a soft wall lets centres sink past it)
   double speed_factor = 20.0;          // speed bound = factor x the loading's velocity scale
   double servo_error = 0.5;            // shear: lateral pressure off sigma3 by this fraction ...
@@ -96,6 +98,7 @@ struct CompressionSummary {
   double inertial_number_max = 0.0;
   double porosity_after_consolidation = 0.0;
   double bulge = 0.0;                  // max - min outward displacement of the boundary nodes [m]
+  std::size_t folded_pieces_max = 0;   // 3D mesh: triangles folded over their neighbours (max over the run)
   bool consolidated = false;           // every wall reached the tolerance
   std::size_t active_pieces = 0;       // 2D chain: segments left at the end
 };

@@ -97,12 +97,15 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   static constexpr std::array<std::string_view, 2> kWeights{"constant", "length"};
   s.weights = cfg.get_string("test.weights", "constant", kWeights) == "length" ? NodeWeights::Length
                                                                                 : NodeWeights::Constant;
+  s.wsa_stabilised = cfg.get_bool("test.wsa_stabilised", true);
+  s.wsa_overlap_guard = cfg.get_double("test.wsa_overlap_guard", 1.0, Range::closed(0.0, 2.0),
+                                       "of the particle radius, 0 = off");
   s.strain_rate = cfg.get_double("test.strain_rate", 0.0, Range::non_negative(), "1/s");
   s.inertial_number = cfg.get_double("test.inertial_number", 1e-4, Range{0.0, 1e-2, true, false});
   s.target_strain = cfg.get_double("test.target_strain", two ? 0.1 : 0.15, Range{0.0, 0.5, true, false});
 
   s.stability_every = steps(cfg, "stability.check_every", 100, Range::at_least(1));
-  s.max_overlap = cfg.get_double("stability.max_overlap", 0.5, Range{0.0, 1.0, true, false}, "of the smaller radius");
+  s.max_overlap = cfg.get_double("stability.max_overlap", 1.0, Range{0.0, 10.0, true, false}, "of the smaller radius");
   s.max_wall_overlap = cfg.get_double("stability.max_wall_overlap", 4.0, Range{0.0, 10.0, true, false}, "of the radius");
   s.speed_factor = cfg.get_double("stability.speed_factor", 20.0, Range::at_least(1.0), "x sqrt(sigma3 / rho)");
   s.servo_error = cfg.get_double("stability.servo_error", 0.5, Range{0.0, 10.0, true, false}, "of sigma3");

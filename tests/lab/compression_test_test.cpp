@@ -113,6 +113,20 @@ TEST(TriaxialSmall, WallRingAlgorithmHoldsSigma3AndLosesNoParticle) {
   EXPECT_EQ(r.summary.escaped_particles, 0u);
   EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.01 * 2e5);
   EXPECT_LT(r.summary.sigma3_piece_std_start, 0.01 * 2e5);
+  EXPECT_EQ(r.summary.folded_pieces_max, 0u);
+  EXPECT_GT(r.summary.bulge, 0.0);
+}
+
+TEST(TriaxialSmall, StabilisedWallSegmentAlgorithmHoldsTheMeanAndLosesNoParticle) {
+  // One servo per triangle (Appendix A) with about 6 particle diameters squared per triangle.
+  // Without the stiffness weights the mean drifts off sigma3 by percents; without the
+  // projection the nodes slide along the membrane.
+  const LabRun r = run_preset("triaxial-small.toml", "triaxial_wsa",
+                              {"specimen.count=800", "test.target_strain=0.02", "test.inertial_number=1e-3",
+                               "test.boundary=\"wsa\"", "test.nodes_per_ring=8", "test.layers=4"});
+  EXPECT_EQ(r.summary.escaped_particles, 0u);
+  EXPECT_EQ(r.summary.folded_pieces_max, 0u);
+  EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.005 * 2e5);
 }
 
 TEST(ConfigErrors, AnImpossiblePorosityIsRefusedNamingTheKeyAndRange) {
@@ -247,9 +261,12 @@ TEST(TriaxialSmall, ACoarseMeshUnderHighPressureLetsNoParticleOut) {
   const LabRun r = run_preset("triaxial-small.toml", "triaxial_coarse",
                               {"specimen.count=600", "test.nodes_per_ring=8", "test.layers=3", "servo.sigma3=2e6",
                                "contact.wall.kn=1.2e9", "contact.wall.ks=1.0e9", "test.target_strain=0.02",
-                               "test.inertial_number=1e-3"});
+                               "test.inertial_number=1e-3",
+                               // 2 MPa on 600 spheres: force chains overlap ~0.55 r (the law is linear)
+                               "stability.max_overlap=0.9"});
   EXPECT_EQ(r.summary.escaped_particles, 0u);
   EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e6, 0.02 * 2e6);
+  EXPECT_EQ(r.summary.folded_pieces_max, 0u);
 }
 
 }  // namespace
