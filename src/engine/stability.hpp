@@ -16,7 +16,7 @@ namespace flexdem {
 
 struct StabilityBounds {
   double max_speed = std::numeric_limits<double>::infinity();  // [m/s]
-  double max_overlap = 0.5;       // particle-particle overlap / the smaller radius
+  double max_overlap = 1.0;       // particle-particle overlap / the smaller radius
   double max_wall_overlap = 4.0;  // particle-wall overlap / the radius
 };
 
