@@ -388,8 +388,8 @@ class Runner {
     for (PieceId id : rigid_->walls_ids()) W.retire(id);
     sim_.remove_controller(rigid_);
     rigid_ = nullptr;
-    // cppcheck-suppress danglingLifetime ; flex is moved into sim_ below, which keeps it alive
     lateral_ = flex.get();
+    // cppcheck-suppress danglingLifetime ; flex is moved into sim_ below, which keeps it alive
     platens_->set_lateral(lateral_);
     sim_.add_controller(std::move(flex));
   }
