@@ -276,36 +276,43 @@ struct TextPosition {
 
 /// The first non-ASCII character outside strings and comments, where TOML 1.0 allows none. toml++
 /// 3.3 must not see one there: its whitespace test reaches __builtin_unreachable for most
-/// non-ASCII code points (found by fuzz/config_fuzz.cpp, e.g. "dim\u00e9 = 2").
+/// non-ASCII code points (found by fuzz/config_fuzz.cpp, e.g. "dim\u00e9 = 2"). Conservative: a
+/// quote opens a string only where a key or value may start, and '#' a comment only after white
+/// space or the end of a value, so that a malformed line cannot hide a character from the check.
 std::optional<TextPosition> stray_non_ascii(std::string_view t) {
   TextPosition at;
   enum class In { Code, Comment, Basic, Literal, MultiBasic, MultiLiteral } in = In::Code;
+  char prev = '\n';  // the last character of code, white space included
+  char last = '\n';  // the last character of code that is not a space or tab
   for (std::size_t i = 0; i < t.size(); ++i) {
     const char c = t[i];
     const auto rest = t.substr(i);
+    const bool value_start = std::string_view("\n=[,{.").find(last) != std::string_view::npos;
     switch (in) {
       case In::Code:
         if (static_cast<unsigned char>(c) >= 0x80) return at;
-        if (c == '#') in = In::Comment;
-        else if (rest.starts_with("\"\"\"")) in = In::MultiBasic, i += 2, at.column += 2;
-        else if (rest.starts_with("'''")) in = In::MultiLiteral, i += 2, at.column += 2;
-        else if (c == '"') in = In::Basic;
-        else if (c == '\'') in = In::Literal;
+        if (c == '#' && std::string_view(" \t\n\"']}").find(prev) != std::string_view::npos) in = In::Comment;
+        else if (value_start && rest.starts_with("\"\"\"")) in = In::MultiBasic, i += 2, at.column += 2;
+        else if (value_start && rest.starts_with("'''")) in = In::MultiLiteral, i += 2, at.column += 2;
+        else if (value_start && c == '"') in = In::Basic;
+        else if (value_start && c == '\'') in = In::Literal;
+        prev = c;
+        if (c != ' ' && c != '\t') last = c;
         break;
       case In::Comment:
-        if (c == '\n') in = In::Code;
+        if (c == '\n') in = In::Code, prev = last = '\n';
         break;
       case In::Basic:
       case In::MultiBasic:
         if (c == '\\' && i + 1 < t.size() && t[i + 1] != '\n') ++i, ++at.column;  // an escape: skip the next
-        else if (in == In::Basic && (c == '"' || c == '\n')) in = In::Code;
-        else if (in == In::MultiBasic && rest.starts_with("\"\"\"")) in = In::Code, i += 2, at.column += 2;
+        else if (in == In::Basic && (c == '"' || c == '\n')) in = In::Code, prev = last = c;
+        else if (in == In::MultiBasic && rest.starts_with("\"\"\"")) in = In::Code, i += 2, at.column += 2, prev = last = '"';
         break;
       case In::Literal:
-        if (c == '\'' || c == '\n') in = In::Code;
+        if (c == '\'' || c == '\n') in = In::Code, prev = last = c;
         break;
       case In::MultiLiteral:
-        if (rest.starts_with("'''")) in = In::Code, i += 2, at.column += 2;
+        if (rest.starts_with("'''")) in = In::Code, i += 2, at.column += 2, prev = last = '\'';
         break;
     }
     if (t[i] == '\n') at = {at.line + 1, 1};
