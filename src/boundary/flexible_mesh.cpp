@@ -222,7 +222,8 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   const auto raw_weight = [&](std::uint32_t t) {
     return stiff_w ? tri_stiff_[t] : area_w ? tri_area_[t] : 1.0;
   };
-  const double v_max = servo.relaxation * servo.d50 * servo.d50 * servo.target_pa / (servo.kn_wall * ctx.dt);
+  const double v_max = no_contact_speed<3>(servo, ctx.dt);
+  const bool guard = spec_.overlap_guard > 0.0;
   for (int k = bottom_; k <= top_; ++k) {
     const bool vertex = k == bottom_ || k == top_;
     for (int j = 0; j < np_; ++j) {
@@ -236,7 +237,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         if (!triangle_active(t)) continue;
         ++n_active;
         weight_sum += raw_weight(t);
-        deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
+        if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
       }
       Vec3 v{}, normal{};  // normal: the node's vector area (direction only)
       for (int q = 0; q < cnt; ++q) {
@@ -256,7 +257,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         v *= v_max / norm(v);
         clamped = true;
       }
-      if (spec_.overlap_guard > 0.0 && deepest > spec_.overlap_guard && dot(v, normal) < 0.0) {
+      if (guard && deepest > spec_.overlap_guard && dot(v, normal) < 0.0) {
         v = Vec3{};  // would push its deepest particle further in
         ++guarded_steps;
       }

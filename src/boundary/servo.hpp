@@ -38,11 +38,17 @@ struct ServoOutput {
   bool virtual_stiffness = false;  // no contact: Eq. 8 / 19
 };
 
+/// The inward speed of a piece without contact, v0 (also the clamp).
+template <int Dim>
+double no_contact_speed(const ServoSettings& s, double dt) {
+  const double d = Dim == 2 ? s.d50 * s.thickness : s.d50 * s.d50;
+  return s.relaxation * d * s.target_pa / (s.kn_wall * dt);
+}
+
 template <int Dim>
 ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt,
                            ServoState* state = nullptr) {
-  const double d = Dim == 2 ? s.d50 * s.thickness : s.d50 * s.d50;
-  const double v0 = s.relaxation * d * s.target_pa / (s.kn_wall * dt);  // no-contact speed
+  const double v0 = no_contact_speed<Dim>(s, dt);
   ServoOutput out;
   if (kn_sum <= 0.0) {
     out.velocity = -v0;
