@@ -251,74 +251,118 @@ bool in_range(double v, const Range& r) {
 
 [[noreturn]] void fail(const std::string& what) { throw InputError("config error: " + what); }
 
-/// Well-formed UTF-8 (no overlong forms, surrogates or code points past U+10FFFF).
-bool valid_utf8(std::string_view s) {
+/// The byte offset of the first character that is not well-formed UTF-8 (an overlong form, a
+/// surrogate, a code point past U+10FFFF or a broken sequence), or npos.
+std::size_t first_invalid_utf8(std::string_view s) {
   for (std::size_t i = 0; i < s.size();) {
     const auto b = static_cast<unsigned char>(s[i]);
     const std::size_t n = b < 0x80 ? 1 : (b >> 5) == 0x6 ? 2 : (b >> 4) == 0xE ? 3 : (b >> 3) == 0x1E ? 4 : 0;
-    if (n == 0 || i + n > s.size()) return false;
+    if (n == 0 || i + n > s.size()) return i;
     std::uint32_t cp = n == 1 ? b : b & (0x7F >> n);
     for (std::size_t k = 1; k < n; ++k) {
       const auto c = static_cast<unsigned char>(s[i + k]);
-      if ((c & 0xC0) != 0x80) return false;
+      if ((c & 0xC0) != 0x80) return i;
       cp = (cp << 6) | (c & 0x3F);
     }
     static constexpr std::uint32_t kMin[5] = {0, 0, 0x80, 0x800, 0x10000};
-    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
+    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return i;
     i += n;
   }
-  return true;
+  return std::string_view::npos;
 }
 
-struct TextPosition {
+bool valid_utf8(std::string_view s) { return first_invalid_utf8(s) == std::string_view::npos; }
+
+/// A parse failure at a 1-based line and column (counted in code points).
+struct TomlFailure {
   std::size_t line = 1, column = 1;
+  std::string what;
 };
 
-/// The first non-ASCII character outside strings and comments, where TOML 1.0 allows none. toml++
-/// 3.3 must not see one there: its whitespace test reaches __builtin_unreachable for most
-/// non-ASCII code points (found by fuzz/config_fuzz.cpp, e.g. "dim\u00e9 = 2"). Conservative: a
-/// quote opens a string only where a key or value may start, and '#' a comment only after white
-/// space or the end of a value, so that a malformed line cannot hide a character from the check.
-std::optional<TextPosition> stray_non_ascii(std::string_view t) {
-  TextPosition at;
-  enum class In { Code, Comment, Basic, Literal, MultiBasic, MultiLiteral } in = In::Code;
-  char prev = '\n';  // the last character of code, white space included
-  char last = '\n';  // the last character of code that is not a space or tab
+/// A failure at byte offset `at` of `t`, its column counted in code points.
+TomlFailure failure_at(std::string_view t, std::size_t at, std::string what) {
+  TomlFailure f{1, 1, std::move(what)};
+  for (std::size_t i = 0; i < at && i < t.size(); ++i) {
+    if (t[i] == '\n') f.line += 1, f.column = 1;
+    else if ((static_cast<unsigned char>(t[i]) & 0xC0) != 0x80) f.column += 1;
+  }
+  return f;
+}
+
+/// In well-formed TOML: the byte offset of the first non-ASCII character that ends the white
+/// space skipped after a line-ending backslash in a """ string. Exact because the text parsed:
+/// outside strings and comments every quote opens a string and every '#' a comment.
+std::optional<std::size_t> non_ascii_after_line_ending_backslash(std::string_view t) {
+  const auto is_space = [](char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; };
+  const auto quote_run = [&](std::size_t i, char q) {
+    std::size_t n = 0;
+    while (i + n < t.size() && t[i + n] == q) ++n;
+    return n;
+  };
   for (std::size_t i = 0; i < t.size(); ++i) {
     const char c = t[i];
-    const auto rest = t.substr(i);
-    const bool value_start = std::string_view("\n=[,{.").find(last) != std::string_view::npos;
-    switch (in) {
-      case In::Code:
-        if (static_cast<unsigned char>(c) >= 0x80) return at;
-        if (c == '#' && std::string_view(" \t\n\"']}").find(prev) != std::string_view::npos) in = In::Comment;
-        else if (value_start && rest.starts_with("\"\"\"")) in = In::MultiBasic, i += 2, at.column += 2;
-        else if (value_start && rest.starts_with("'''")) in = In::MultiLiteral, i += 2, at.column += 2;
-        else if (value_start && c == '"') in = In::Basic;
-        else if (value_start && c == '\'') in = In::Literal;
-        prev = c;
-        if (c != ' ' && c != '\t') last = c;
-        break;
-      case In::Comment:
-        if (c == '\n') in = In::Code, prev = last = '\n';
-        break;
-      case In::Basic:
-      case In::MultiBasic:
-        if (c == '\\' && i + 1 < t.size() && t[i + 1] != '\n') ++i, ++at.column;  // an escape: skip the next
-        else if (in == In::Basic && (c == '"' || c == '\n')) in = In::Code, prev = last = c;
-        else if (in == In::MultiBasic && rest.starts_with("\"\"\"")) in = In::Code, i += 2, at.column += 2, prev = last = '"';
-        break;
-      case In::Literal:
-        if (c == '\'' || c == '\n') in = In::Code, prev = last = c;
-        break;
-      case In::MultiLiteral:
-        if (rest.starts_with("'''")) in = In::Code, i += 2, at.column += 2, prev = last = '\'';
-        break;
+    if (c == '#') {
+      while (i < t.size() && t[i] != '\n') ++i;
+    } else if (c == '\'' || c == '"') {
+      const bool multi = quote_run(i, c) >= 3;
+      i += multi ? 3 : 1;
+      for (; i < t.size(); ++i) {
+        if (c == '"' && t[i] == '\\') {
+          std::size_t j = i + 1;
+          if (!multi || j >= t.size() || !is_space(t[j])) {  // an escape: the next character is its own
+            i = j;
+            continue;
+          }
+          while (j < t.size() && is_space(t[j])) ++j;
+          if (j < t.size() && static_cast<unsigned char>(t[j]) >= 0x80) return j;
+          i = j - 1;
+        } else if (t[i] == c && (!multi || quote_run(i, c) >= 3)) {
+          if (multi) i += quote_run(i, c) - 1;  // up to two quotes before the closing three are text
+          break;
+        }
+      }
     }
-    if (t[i] == '\n') at = {at.line + 1, 1};
-    else if ((static_cast<unsigned char>(t[i]) & 0xC0) != 0x80) ++at.column;  // count code points
   }
   return std::nullopt;
+}
+
+/// toml::parse, made safe for any input. toml++ 3.3's whitespace test reaches
+/// __builtin_unreachable for most non-ASCII code points (U+00A1 to U+0499 among them), and it runs
+/// that test on characters outside strings and comments and after a """ string's line-ending
+/// backslash (found by fuzz/config_fuzz.cpp, e.g. "dim\u00e9 = 2"). Guessing TOML's lexing of
+/// malformed text lost to the fuzzer twice, so the text is first parsed with every non-ASCII byte
+/// replaced by '~', which TOML allows only in strings and comments: a failure there is the
+/// file's own error, reported at the same place; a success proves the file well formed with its
+/// non-ASCII text in strings and comments, and only the backslash case is left to find.
+std::variant<toml::table, TomlFailure> parse_toml(std::string_view text, std::string_view source) {
+  if (const auto at = first_invalid_utf8(text); at != std::string_view::npos)
+    return failure_at(text, at, "the text is not valid UTF-8");
+  std::string ascii(text);
+  const bool has_non_ascii = std::any_of(ascii.begin(), ascii.end(), [](char c) { return c & 0x80; });
+  std::replace_if(ascii.begin(), ascii.end(), [](char c) { return (c & 0x80) != 0; }, '~');
+  try {
+    toml::table checked = toml::parse(ascii, source);
+    if (!has_non_ascii) return checked;
+  } catch (const toml::parse_error& e) {
+    // The sanitised text has one byte per column, so the failure's byte offset is direct.
+    std::size_t at = 0;
+    for (std::size_t l = 1; l < static_cast<std::size_t>(e.source().begin.line) && at < text.size(); ++l)
+      at = text.find('\n', at) + 1;
+    at = std::min(text.size(), at + static_cast<std::size_t>(e.source().begin.column) - 1);
+    if (at < text.size() && (static_cast<unsigned char>(text[at]) & 0x80))
+      return failure_at(text, at, "a non-ASCII character outside a string or comment (keys and values other "
+                                   "than strings are ASCII in TOML)");
+    return failure_at(text, at, std::string(e.description()));
+  }
+  if (const auto at = non_ascii_after_line_ending_backslash(text))
+    return failure_at(text, *at, "a non-ASCII character right after a line-ending backslash in a \"\"\" string "
+                                  "(put an ASCII character first)");
+  try {
+    return toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    return TomlFailure{static_cast<std::size_t>(e.source().begin.line),
+                       static_cast<std::size_t>(e.source().begin.column), std::string(e.description())};
+  }
 }
 
 void check_range(std::string_view key, double v, const Range& r, std::string_view unit = {}) {
@@ -542,16 +586,10 @@ ConfigReader ConfigReader::from_file(const std::filesystem::path& path) {
 
 ConfigReader ConfigReader::from_string(std::string_view toml_text, std::string source_name) {
   auto impl = std::make_unique<Impl>();
-  if (const auto at = stray_non_ascii(toml_text))
-    fail(fmt::format("cannot parse {}:{}:{}: a non-ASCII character outside a string or comment (keys and values "
-                     "other than strings are ASCII in TOML)",
-                     source_name, at->line, at->column));
-  try {
-    impl->root = toml::parse(toml_text, std::string_view(source_name));
-  } catch (const toml::parse_error& e) {
-    fail(fmt::format("cannot parse {}:{}:{}: {}", source_name, e.source().begin.line,
-                     e.source().begin.column, e.description()));
-  }
+  auto parsed = parse_toml(toml_text, source_name);
+  if (auto* bad = std::get_if<TomlFailure>(&parsed))
+    fail(fmt::format("cannot parse {}:{}:{}: {}", source_name, bad->line, bad->column, bad->what));
+  impl->root = std::move(std::get<toml::table>(parsed));
   impl->source = std::move(source_name);
   return ConfigReader(std::move(impl));
 }
@@ -580,12 +618,13 @@ void ConfigReader::apply_override(std::string_view assignment) {
   toml::table parsed;
   bool ok = false;
   std::string parse_error;
-  if (text.find_first_of("\r\n") == std::string_view::npos && !stray_non_ascii(text)) {
-    try {
-      parsed = toml::parse(std::string("v = ") + std::string(text));
+  if (text.find_first_of("\r\n") == std::string_view::npos) {
+    auto result = parse_toml(std::string("v = ") + std::string(text), "--set");
+    if (auto* bad = std::get_if<TomlFailure>(&result)) {
+      parse_error = bad->what;
+    } else {
+      parsed = std::move(std::get<toml::table>(result));
       ok = parsed.size() == 1 && parsed.get("v");
-    } catch (const toml::parse_error& e) {
-      parse_error = std::string(e.description());
     }
   }
   if (!ok) {

@@ -468,6 +468,22 @@ TEST(ConfigReader, InputsTheFuzzerFoundAreRefusedCleanly) {
   auto cfg = ConfigReader::from_string("");
   EXPECT_THROW(cfg.apply_override("study.a{3=1"), InputError);               // not a bare key
   EXPECT_THROW(cfg.apply_override(std::string("run.x=\xff\xfe")), InputError);  // not UTF-8
+  // toml++ 3.3 scans a malformed number up to a value terminator, through quotes that a lexer
+  // would take for a string, and tests the '\u00fa' it meets for white space (UB).
+  const std::string through_quotes = error_of([] {
+    (void)ConfigReader::from_string("ks = 1.0e\"\"__|='''8__EE\u00faEEE\n", "c.toml");
+  });
+  EXPECT_TRUE(Contains(through_quotes, "config error: cannot parse c.toml:1:")) << through_quotes;
+  // The white space after a line-ending backslash is skipped with the same test.
+  const std::string after_backslash =
+      error_of([] { (void)ConfigReader::from_string("x = \"\"\"a \\\n   \u00e9\"\"\"\n", "c.toml"); });
+  EXPECT_TRUE(Contains(after_backslash, "c.toml:2:4: a non-ASCII character right after a line-ending backslash"))
+      << after_backslash;
+  auto fine = ConfigReader::from_string("x = \"\"\"a \\\n   b\u00e9\"\"\"\ny = \"\"\"\"\u00e9\"\"\"\"\n");
+  EXPECT_EQ(fine.get_string("x", ""), "a b\u00e9");
+  EXPECT_EQ(fine.get_string("y", ""), "\"\u00e9\"");
+  const std::string not_utf8 = error_of([] { (void)ConfigReader::from_string("# a\nx = \"\xc3(\"\n", "c.toml"); });
+  EXPECT_TRUE(Contains(not_utf8, "c.toml:2:6: the text is not valid UTF-8")) << not_utf8;
 }
 
 }  // namespace
