@@ -366,7 +366,8 @@ class Runner {
                            .weights = spec_.weights,
                            .project_normal = wsa_stable,
                            .overlap_guard = wsa_stable ? spec_.wsa_overlap_guard : 0.0,
-                           .stiffness_weights = wsa_stable},
+                           .stiffness_weights = wsa_stable,
+                           .vertex_slope = wsa_stable ? 1.0 : 0.0},
           platen_ids_, servo_settings()));
       if (announce)
         log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
@@ -832,9 +833,13 @@ class Runner {
     for (const auto& e : events) log_ += "boundary: " + e + "\n";
     log_ += fmt::format("servo clamp active on {} steps (lateral), {} steps (platens)\n", lateral_->clamped_steps,
                         platens_->clamped_steps);
-    if constexpr (Dim == 3)
-      if (const auto* mesh = dynamic_cast<const FlexibleMesh*>(lateral_); mesh && mesh->guarded_steps > 0)
-        log_ += fmt::format("overlap guard held {} node-steps\n", mesh->guarded_steps);
+    if constexpr (Dim == 3) {
+      if (const auto* mesh = dynamic_cast<const FlexibleMesh*>(lateral_)) {
+        if (mesh->guarded_steps > 0) log_ += fmt::format("overlap guard held {} node-steps\n", mesh->guarded_steps);
+        if (mesh->slope_limited_steps > 0)
+          log_ += fmt::format("vertex slope limit held {} node-steps\n", mesh->slope_limited_steps);
+      }
+    }
     const auto& pr = sim_.profile();
     for (std::size_t s = 0; s < static_cast<std::size_t>(Stage::Count); ++s)
       log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <memory>
+#include <set>
 
 #include "engine/simulation.hpp"
 
@@ -436,6 +437,54 @@ TEST(FlexibleMesh, TheOverlapGuardStopsANodeFromPushingAParticleThrough) {
     } else {
       EXPECT_EQ(norm(v), 0.0);
       EXPECT_EQ(rig.mesh.guarded_steps, 7u);  // the node and its six neighbours (same triangles)
+    }
+  }
+}
+
+TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfItsNeighbours) {
+  // Vertex node (0, 3) already one ring height (6.67 m) out from its neighbours in node ring 1,
+  // its three triangles overloaded: Eq. 23 drives it further out, the limit holds it there;
+  // unloaded (no contact) it moves inward untouched by the limit.
+  for (double slope : {0.0, 1.0}) {
+    for (bool loaded : {true, false}) {
+      FlexibleMeshSpec s = paper_spec();
+      s.servo = MeshServo::Triangle;
+      s.project_normal = true;
+      s.vertex_slope = slope;
+      Rig rig(s);
+      const auto ln = static_cast<std::uint32_t>(3);
+      std::set<std::uint32_t> above;  // its neighbours in node ring 1
+      for (std::size_t t : triangles_at(rig.mesh, ln))
+        for (std::uint32_t q : rig.mesh.triangle_nodes(t))
+          if (q >= 30) above.insert(q);
+      ASSERT_EQ(above.size(), 2u);
+      double r_adj = 0.0, z_adj = 0.0;
+      for (std::uint32_t q : above) {
+        const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
+        r_adj += std::hypot(x[0], x[1]) / 2.0, z_adj += x[2] / 2.0;
+      }
+      const NodeId id = rig.mesh.node(0, 3);
+      const Vec3 x0 = rig.walls.node_position(id);
+      const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
+      rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_adj + z_adj - x0[2]) * e);
+      const ServoSettings sv = servo_settings();
+      if (loaded)
+        for (std::size_t t : triangles_at(rig.mesh, ln)) {
+          PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+          l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
+          l.kn_sum = 1e8;
+        }
+      rig.control();
+      const double vr = dot(rig.walls.node_velocity(id), e);
+      if (!loaded) {
+        EXPECT_LT(vr, 0.0);
+        EXPECT_EQ(rig.mesh.slope_limited_steps, 0u);
+      } else if (slope == 0.0) {
+        EXPECT_GT(vr, 0.0);
+      } else {
+        EXPECT_NEAR(vr, 0.0, 1e-9);
+        EXPECT_EQ(rig.mesh.slope_limited_steps, 1u);
+      }
     }
   }
 }
