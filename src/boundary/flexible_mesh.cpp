@@ -258,12 +258,12 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         v *= v_max / norm(v);
         clamped = true;
       }
-      if (guard && deepest > spec_.overlap_guard && dot(v, normal) < 0.0) {
+      const bool held = guard && deepest > spec_.overlap_guard;
+      if (held && dot(v, normal) < 0.0) {
         v = Vec3{};  // would push its deepest particle further in
         ++guarded_steps;
       }
-      if (vertex && spec_.vertex_slope > 0.0 && limit_vertex_slope(walls, k, i, v, v_max, ctx.dt))
-        ++slope_limited_steps;
+      if (spec_.node_offset > 0.0 && limit_node_offset(walls, i, v, !held, v_max, ctx.dt)) ++offset_limited_steps;
       if (vertex) v[2] = k == bottom_ ? vb : vt;
       walls.node_velocity(nodes_[i]) = v;
     }
@@ -271,42 +271,37 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   if (clamped) ++clamped_steps;
 }
 
-bool FlexibleMesh::limit_vertex_slope(const Walls<3>& walls, int k, std::size_t i, Vec3& v, double v_max,
-                                      double dt) const {
-  // The neighbours of vertex node i in the next node ring: the other nodes of its triangles.
-  const std::size_t ring_begin = static_cast<std::size_t>(k * np_);
+bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, std::size_t i, Vec3& v, bool may_go_in,
+                                     double v_max, double dt) const {
+  // The neighbours of node i: the other nodes of its active triangles.
   std::array<std::uint32_t, 6> seen{};
-  double r_adj = 0.0, z_adj = 0.0;
+  double r_mean = 0.0;
   int n = 0;
   for (int q = 0; q < node_tri_count_[i]; ++q) {
     const std::uint32_t t = node_tris_[i][static_cast<std::size_t>(q)];
     if (!triangle_active(t)) continue;
     for (const std::uint32_t m : tri_nodes_[t]) {
-      if (m >= ring_begin && m < ring_begin + static_cast<std::size_t>(np_)) continue;
-      if (std::find(seen.begin(), seen.begin() + n, m) != seen.begin() + n || n == 6) continue;
+      if (m == i || n == 6 || std::find(seen.begin(), seen.begin() + n, m) != seen.begin() + n) continue;
       seen[static_cast<std::size_t>(n++)] = m;
-      const Vec3& x = walls.node_position(nodes_[m]);
-      r_adj += horizontal_radius(x);
-      z_adj += x[2];
+      r_mean += horizontal_radius(walls.node_position(nodes_[m]));
     }
   }
   if (n == 0) return false;
-  r_adj /= n;
-  z_adj /= n;
-  const Vec3& x = walls.node_position(nodes_[i]);
-  const double reach = spec_.vertex_slope * std::abs(z_adj - x[2]);
-  const Vec3 h = horizontal(x);
+  r_mean /= n;
+  const Vec3 h = horizontal(walls.node_position(nodes_[i]));
   const double r = norm(h);
   if (r <= 0.0) return false;
   const Vec3 e = h / r;
   const double vr = dot(v, e);
-  // The radial speed that keeps r + vr dt within r_adj +- reach, no faster than the larger of
-  // the servo's own speed and the clamp speed (a node already outside is brought back, not snapped).
-  const double lo = (r_adj - reach - r) / dt, hi = (r_adj + reach - r) / dt;
+  // The radial speed that keeps r + vr dt within r_mean +- node_offset, no faster than the
+  // larger of the servo's own speed and the clamp speed (a node outside is brought back, not
+  // snapped), and not inward while the guard holds the node.
+  const double lo = (r_mean - spec_.node_offset - r) / dt, hi = (r_mean + spec_.node_offset - r) / dt;
   double bounded = std::clamp(vr, std::min(lo, hi), std::max(lo, hi));
   if (bounded == vr) return false;
   const double cap = std::max(std::abs(vr), v_max);
-  bounded = std::clamp(bounded, -cap, cap);
+  bounded = std::clamp(bounded, may_go_in ? -cap : std::min(vr, 0.0), cap);
+  if (bounded == vr) return false;
   v += (bounded - vr) * e;
   return true;
 }

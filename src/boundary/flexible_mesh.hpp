@@ -60,14 +60,15 @@ struct FlexibleMeshSpec {
   // low pressure) pull the mean above the target (+5% on the paper preset), and clamping
   // those triangles pushes it below. With these weights a node rests where the plain mean is.
   bool stiffness_weights = false;
-  // Not in the paper (on by default for WSA only): a vertex node's horizontal distance from the
-  // mean of its neighbours in the next node ring stays within this many times the height of that
-  // ring above its platen (1 = the end triangles no steeper than 45 degrees from the axis). Eq. 23
-  // moves a vertex node horizontally only; under WSA a node ring near a platen converges on it,
-  // the end triangles flatten into a floor that the corner particles press on, which drives the
-  // vertex node out further (paper preset: vertex nodes at 20.6-59 m on a 27 m specimen, and 32
-  // particles escaped through the wedge at 12% strain). 0 = off.
-  double vertex_slope = 0.0;
+  // Not in the paper (on by default for WSA only): a node's horizontal distance from the axis
+  // stays within this distance [m] of the mean of its neighbours' (the other nodes of its
+  // triangles): a bound on the membrane's roughness at the scale of one node. Each triangle's
+  // servo is on its own, and nothing stops a node that gained a pocket of particles from going
+  // further out while its neighbours go in (the paper preset at N_p = 20: node radii 22-31 m
+  // on a 25.5 m specimen at 2% strain, a particle escaped past a node pulled in). A real
+  // membrane resists this with its tension. The bound never moves a node inward against the
+  // overlap guard. 0 = off.
+  double node_offset = 0.0;
 };
 
 class FlexibleMesh final : public LateralBoundary<3> {
@@ -88,7 +89,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   void control(Walls<3>& walls, const ParticleStore<3>& particles, const StepContext& ctx) override;
   void after_move(Walls<3>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override {
-    a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.pod(guarded_steps), a.pod(slope_limited_steps),
+    a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.pod(guarded_steps), a.pod(offset_limited_steps),
         a.vec(events);
   }
 
@@ -150,7 +151,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::uint64_t inverted_pieces = 0;   // normals that had to be flipped (Eq. 22 check), piece-steps
   std::uint64_t eliminated_rings = 0;  // node rings promoted to vertex rings
   std::uint64_t guarded_steps = 0;     // node-steps held by the overlap guard
-  std::uint64_t slope_limited_steps = 0;  // vertex node-steps bounded by spec().vertex_slope
+  std::uint64_t offset_limited_steps = 0;  // node-steps bounded by spec().node_offset
   std::vector<std::string> events;     // one line per elimination
 
  private:
@@ -165,9 +166,10 @@ class FlexibleMesh final : public LateralBoundary<3> {
   template <class F>
   void for_each_closed_face(const Walls<3>& w, F&& f) const;
   void promote(Walls<3>& walls, bool top, std::uint64_t step);
-  /// Bounds the radial part of vertex node i's (ring k) velocity v by spec_.vertex_slope; true
-  /// if it changed v.
-  bool limit_vertex_slope(const Walls<3>& walls, int k, std::size_t i, Vec3& v, double v_max, double dt) const;
+  /// Bounds the radial part of node i's velocity v by spec_.node_offset (inward only if
+  /// `may_go_in`); true if it changed v.
+  bool limit_node_offset(const Walls<3>& walls, std::size_t i, Vec3& v, bool may_go_in, double v_max,
+                         double dt) const;
 
   FlexibleMeshSpec spec_;
   int np_ = 0;

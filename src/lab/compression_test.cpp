@@ -367,7 +367,7 @@ class Runner {
                            .project_normal = wsa_stable,
                            .overlap_guard = wsa_stable ? spec_.wsa_overlap_guard : 0.0,
                            .stiffness_weights = wsa_stable,
-                           .vertex_slope = wsa_stable ? 1.0 : 0.0},
+                           .node_offset = wsa_stable ? spec_.wsa_node_offset * d50_ : 0.0},
           platen_ids_, servo_settings()));
       if (announce)
         log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
@@ -836,8 +836,8 @@ class Runner {
     if constexpr (Dim == 3) {
       if (const auto* mesh = dynamic_cast<const FlexibleMesh*>(lateral_)) {
         if (mesh->guarded_steps > 0) log_ += fmt::format("overlap guard held {} node-steps\n", mesh->guarded_steps);
-        if (mesh->slope_limited_steps > 0)
-          log_ += fmt::format("vertex slope limit held {} node-steps\n", mesh->slope_limited_steps);
+        if (mesh->offset_limited_steps > 0)
+          log_ += fmt::format("node offset limit held {} node-steps\n", mesh->offset_limited_steps);
       }
     }
     const auto& pr = sim_.profile();
@@ -872,6 +872,7 @@ class Runner {
         .set("layers", spec_.layers)
         .set("nodes_per_ring", spec_.nodes_per_ring)
         .set("wsa_stabilised", spec_.wsa_stabilised)
+        .set("wsa_node_offset", spec_.wsa_node_offset)
         .set("dt", sim_.dt())
         .set("rmin", rmin_)
         .set("d50", d50_)

@@ -64,6 +64,7 @@ struct CompressionSpec {
   NodeWeights weights = NodeWeights::Constant;
   bool wsa_stabilised = true;          // WSA: node-normal projection + overlap guard (not in the paper)
   double wsa_overlap_guard = 1.0;      // WSA: of the particle radius (0 = off)
+  double wsa_node_offset = 1.0;        // WSA: node radius within this many d50 of its neighbours' (0 = off)
   std::uint64_t reequilibrate_steps = 20000;  // at most, after replacement
   // shearing
   double strain_rate = 0.0;            // [1/s]; 0: from the inertial number

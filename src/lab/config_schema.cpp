@@ -100,6 +100,7 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   s.wsa_stabilised = cfg.get_bool("test.wsa_stabilised", true);
   s.wsa_overlap_guard = cfg.get_double("test.wsa_overlap_guard", 1.0, Range::closed(0.0, 2.0),
                                        "of the particle radius, 0 = off");
+  s.wsa_node_offset = cfg.get_double("test.wsa_node_offset", 1.0, Range::closed(0.0, 10.0), "of d50, 0 = off");
   s.strain_rate = cfg.get_double("test.strain_rate", 0.0, Range::non_negative(), "1/s");
   s.inertial_number = cfg.get_double("test.inertial_number", 1e-4, Range{0.0, 1e-2, true, false});
   s.target_strain = cfg.get_double("test.target_strain", two ? 0.1 : 0.15, Range{0.0, 0.5, true, false});

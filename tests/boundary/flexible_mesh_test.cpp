@@ -441,49 +441,55 @@ TEST(FlexibleMesh, TheOverlapGuardStopsANodeFromPushingAParticleThrough) {
   }
 }
 
-TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfItsNeighbours) {
-  // Vertex node (0, 3) already one ring height (6.67 m) out from its neighbours in node ring 1,
-  // its three triangles overloaded: Eq. 23 drives it further out, the limit holds it there;
-  // unloaded (no contact) it moves inward untouched by the limit.
-  for (double slope : {0.0, 1.0}) {
-    for (bool loaded : {true, false}) {
+TEST(FlexibleMesh, ANodeStaysWithinTheOffsetLimitOfItsNeighboursAndNeverGoesInAgainstTheGuard) {
+  // Node (5, 10) put `out` metres outside the mean radius of its six neighbours. Overloaded,
+  // Eq. 20 drives it further out and a 2 m limit holds it at 2 m; unloaded it goes inward
+  // untouched by the limit; past the limit but held by the guard (a deep contact), it stays.
+  enum class Load { Over, None, HeldByGuard };
+  for (double limit : {0.0, 2.0}) {
+    for (Load load : {Load::Over, Load::None, Load::HeldByGuard}) {
       FlexibleMeshSpec s = paper_spec();
       s.servo = MeshServo::Triangle;
       s.project_normal = true;
-      s.vertex_slope = slope;
+      s.node_offset = limit;
+      s.overlap_guard = 0.5;
       Rig rig(s);
-      const auto ln = static_cast<std::uint32_t>(3);
-      std::set<std::uint32_t> above;  // its neighbours in node ring 1
+      const auto ln = static_cast<std::uint32_t>(5 * 30 + 10);
+      std::set<std::uint32_t> around;
       for (std::size_t t : triangles_at(rig.mesh, ln))
         for (std::uint32_t q : rig.mesh.triangle_nodes(t))
-          if (q >= 30) above.insert(q);
-      ASSERT_EQ(above.size(), 2u);
-      double r_adj = 0.0, z_adj = 0.0;
-      for (std::uint32_t q : above) {
+          if (q != ln) around.insert(q);
+      ASSERT_EQ(around.size(), 6u);
+      double r_mean = 0.0;
+      for (std::uint32_t q : around) {
         const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
-        r_adj += std::hypot(x[0], x[1]) / 2.0, z_adj += x[2] / 2.0;
+        r_mean += std::hypot(x[0], x[1]) / 6.0;
       }
-      const NodeId id = rig.mesh.node(0, 3);
+      const NodeId id = rig.mesh.node(5, 10);
       const Vec3 x0 = rig.walls.node_position(id);
       const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
-      rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_adj + z_adj - x0[2]) * e);
+      const double out = load == Load::HeldByGuard ? 3.0 : 2.0;
+      rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_mean + out) * e);
       const ServoSettings sv = servo_settings();
-      if (loaded)
-        for (std::size_t t : triangles_at(rig.mesh, ln)) {
-          PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
-          l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
-          l.kn_sum = 1e8;
-        }
+      for (std::size_t t : triangles_at(rig.mesh, ln)) {
+        PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+        if (load == Load::None) continue;
+        l.normal_force = (load == Load::Over ? 3.0 : 0.1) * sv.target_pa * rig.mesh.triangle_areas()[t];
+        l.kn_sum = 1e8;
+        l.max_overlap = load == Load::HeldByGuard ? 0.8 : 0.1;
+      }
       rig.control();
       const double vr = dot(rig.walls.node_velocity(id), e);
-      if (!loaded) {
+      if (load == Load::None) {
         EXPECT_LT(vr, 0.0);
-        EXPECT_EQ(rig.mesh.slope_limited_steps, 0u);
-      } else if (slope == 0.0) {
+        EXPECT_EQ(rig.mesh.offset_limited_steps, 0u);
+      } else if (load == Load::HeldByGuard) {
+        EXPECT_EQ(vr, 0.0);  // the limit would pull it in by 1 m; the guard says no
+      } else if (limit == 0.0) {
         EXPECT_GT(vr, 0.0);
       } else {
         EXPECT_NEAR(vr, 0.0, 1e-9);
-        EXPECT_EQ(rig.mesh.slope_limited_steps, 1u);
+        EXPECT_GE(rig.mesh.offset_limited_steps, 1u);
       }
     }
   }
