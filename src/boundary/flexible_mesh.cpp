@@ -248,7 +248,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         v += (wgt * tri_vel_[t]) * tri_n_[t];
         normal += tri_area_[t] * tri_n_[t];
       }
-      if (vertex) {
+      if (vertex || spec_.horizontal_nodes) {
         v[2] = 0.0;
         normal[2] = 0.0;
       }

@@ -69,6 +69,13 @@ struct FlexibleMeshSpec {
   // membrane resists this with its tension. The bound never moves a node inward against the
   // overlap guard. 0 = off.
   double node_offset = 0.0;
+  // Not in the paper (on by default for WSA only): interior nodes move like the vertex nodes of
+  // Eq. 23, along the horizontal part of their normal, so every node ring stays at one height.
+  // With the vertical part (Eq. 20) the nodes of one ring rise and sink at their own speeds
+  // under WSA; a ring is promoted as soon as one of its nodes reaches the platen, and its other
+  // nodes then jump to it (the paper preset: a jump of 5.3 m at 5% strain, two particles
+  // outside the new surface).
+  bool horizontal_nodes = false;
 };
 
 class FlexibleMesh final : public LateralBoundary<3> {

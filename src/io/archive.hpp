@@ -39,7 +39,12 @@ class Archive {
     std::uint64_t n = v.size();
     pod(n);
     if (mode_ == Mode::Load) {
-      if (n > (buf_.size() - pos_) / (sizeof(T) ? sizeof(T) : 1) + 1) throw InputError("checkpoint is truncated");
+      // Each element takes at least this many bytes (a string: its length), so a corrupt count
+      // cannot ask for more elements than the rest of the buffer holds.
+      constexpr std::size_t least = std::is_same_v<T, std::string> ? sizeof(std::uint64_t)
+                                    : std::is_same_v<T, bool>      ? sizeof(bool)
+                                                                   : sizeof(T);
+      if (n > (buf_.size() - pos_) / least) throw InputError("checkpoint is truncated");
       v.resize(n);
     }
     if constexpr (std::is_same_v<T, bool>) {

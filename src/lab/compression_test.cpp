@@ -367,7 +367,8 @@ class Runner {
                            .project_normal = wsa_stable,
                            .overlap_guard = wsa_stable ? spec_.wsa_overlap_guard : 0.0,
                            .stiffness_weights = wsa_stable,
-                           .node_offset = wsa_stable ? spec_.wsa_node_offset * d50_ : 0.0},
+                           .node_offset = wsa_stable ? spec_.wsa_node_offset * d50_ : 0.0,
+                           .horizontal_nodes = wsa_stable},
           platen_ids_, servo_settings()));
       if (announce)
         log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",
