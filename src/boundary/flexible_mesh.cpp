@@ -248,9 +248,14 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         v += (wgt * tri_vel_[t]) * tri_n_[t];
         normal += tri_area_[t] * tri_n_[t];
       }
-      if (vertex || spec_.horizontal_nodes) {
+      if (vertex) {
         v[2] = 0.0;
         normal[2] = 0.0;
+      }
+      if (spec_.radial_nodes) {  // along the node's own horizontal radius: theta and z stay
+        const Vec3 h = horizontal(walls.node_position(nodes_[i]));
+        const double r = norm(h);
+        normal = r > 0.0 ? h / r : Vec3{};
       }
       const double l2 = dot(normal, normal);
       if (spec_.project_normal) v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
@@ -263,7 +268,9 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         v = Vec3{};  // would push its deepest particle further in
         ++guarded_steps;
       }
-      if (spec_.node_offset > 0.0 && limit_node_offset(walls, i, v, !held, v_max, ctx.dt)) ++offset_limited_steps;
+      if ((spec_.node_offset > 0.0 || (vertex && spec_.vertex_slope > 0.0)) &&
+          limit_node_offset(walls, k, i, v, !held, v_max, ctx.dt))
+        ++offset_limited_steps;
       if (vertex) v[2] = k == bottom_ ? vb : vt;
       walls.node_velocity(nodes_[i]) = v;
     }
@@ -271,32 +278,53 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   if (clamped) ++clamped_steps;
 }
 
-bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, std::size_t i, Vec3& v, bool may_go_in,
+bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in,
                                      double v_max, double dt) const {
-  // The neighbours of node i: the other nodes of its active triangles.
+  // The neighbours of node i: the other nodes of its active triangles; those of a vertex node
+  // in the next node ring apart.
+  const bool vertex = k == bottom_ || k == top_;
+  const std::size_t ring_begin = static_cast<std::size_t>(k * np_);
   std::array<std::uint32_t, 6> seen{};
-  double r_mean = 0.0;
-  int n = 0;
+  double r_mean = 0.0, r_next = 0.0, z_next = 0.0;
+  int n = 0, n_next = 0;
   for (int q = 0; q < node_tri_count_[i]; ++q) {
     const std::uint32_t t = node_tris_[i][static_cast<std::size_t>(q)];
     if (!triangle_active(t)) continue;
     for (const std::uint32_t m : tri_nodes_[t]) {
       if (m == i || n == 6 || std::find(seen.begin(), seen.begin() + n, m) != seen.begin() + n) continue;
       seen[static_cast<std::size_t>(n++)] = m;
-      r_mean += horizontal_radius(walls.node_position(nodes_[m]));
+      const Vec3& x = walls.node_position(nodes_[m]);
+      r_mean += horizontal_radius(x);
+      if (m < ring_begin || m >= ring_begin + static_cast<std::size_t>(np_)) {
+        r_next += horizontal_radius(x);
+        z_next += x[2];
+        ++n_next;
+      }
     }
   }
   if (n == 0) return false;
   r_mean /= n;
-  const Vec3 h = horizontal(walls.node_position(nodes_[i]));
+  const Vec3 x = walls.node_position(nodes_[i]);
+  const Vec3 h = horizontal(x);
   const double r = norm(h);
   if (r <= 0.0) return false;
+  // The radii allowed: r_mean +- node_offset; for a vertex node also r_next +- slope * height
+  // of its wall ring (where the two disagree, the slope: the end triangles matter more).
+  double r_lo = spec_.node_offset > 0.0 ? r_mean - spec_.node_offset : 0.0;
+  double r_hi = spec_.node_offset > 0.0 ? r_mean + spec_.node_offset : std::numeric_limits<double>::infinity();
+  if (vertex && spec_.vertex_slope > 0.0 && n_next > 0) {
+    r_next /= n_next;
+    const double reach = spec_.vertex_slope * std::abs(z_next / n_next - x[2]);
+    r_lo = std::max(r_lo, r_next - reach);
+    r_hi = std::min(r_hi, r_next + reach);
+    if (r_lo > r_hi) r_lo = r_hi = std::clamp(r, r_next - reach, r_next + reach);
+  }
   const Vec3 e = h / r;
   const double vr = dot(v, e);
-  // The radial speed that keeps r + vr dt within r_mean +- node_offset, no faster than the
-  // larger of the servo's own speed and the clamp speed (a node outside is brought back, not
-  // snapped), and not inward while the guard holds the node.
-  const double lo = (r_mean - spec_.node_offset - r) / dt, hi = (r_mean + spec_.node_offset - r) / dt;
+  // The radial speed that keeps r + vr dt within [r_lo, r_hi], no faster than the larger of
+  // the servo's own speed and the clamp speed (a node outside is brought back, not snapped),
+  // and not inward while the guard holds the node.
+  const double lo = (r_lo - r) / dt, hi = (r_hi - r) / dt;
   double bounded = std::clamp(vr, std::min(lo, hi), std::max(lo, hi));
   if (bounded == vr) return false;
   const double cap = std::max(std::abs(vr), v_max);
@@ -353,7 +381,7 @@ void FlexibleMesh::after_move(Walls<3>& walls, const StepContext& ctx) {
   const auto crossed = [&](int k, bool top) {
     for (int j = 0; j < np_; ++j) {
       const double z = walls.node_position(nodes_[local_node(k, j)])[2];
-      if (top ? z >= zt : z <= zb) return true;
+      if (top ? z >= zt - spec_.promote_gap : z <= zb + spec_.promote_gap) return true;
     }
     return false;
   };

@@ -69,13 +69,29 @@ struct FlexibleMeshSpec {
   // membrane resists this with its tension. The bound never moves a node inward against the
   // overlap guard. 0 = off.
   double node_offset = 0.0;
-  // Not in the paper (on by default for WSA only): interior nodes move like the vertex nodes of
-  // Eq. 23, along the horizontal part of their normal, so every node ring stays at one height.
-  // With the vertical part (Eq. 20) the nodes of one ring rise and sink at their own speeds
-  // under WSA; a ring is promoted as soon as one of its nodes reaches the platen, and its other
-  // nodes then jump to it (the paper preset: a jump of 5.3 m at 5% strain, two particles
-  // outside the new surface).
-  bool horizontal_nodes = false;
+  // Not in the paper (on by default for WSA only): every node moves along its own horizontal
+  // radius (the part of its velocity there), so that its angle and height never change: the
+  // mesh stays a graph r(theta, z) over the cylinder, closed and free of folds by construction,
+  // and every node ring at one height. Under WSA with Eq. 20 the nodes of one ring rise and
+  // sink at their own speeds; a ring is promoted as soon as one of its nodes reaches the platen
+  // and its other nodes jump to it (the paper preset: a jump of 5.3 m at 5% strain, two
+  // particles left outside the new surface); moving along the horizontal normal instead still
+  // let nodes pass their neighbours around the ring (13 folded triangles).
+  bool radial_nodes = false;
+  // Not in the paper (on by default for WSA only): a vertex node's distance from the axis stays
+  // within this many times the height of its wall ring of its neighbours' in the next node ring
+  // (1: the end triangles at least 45 degrees from the platen). As a platen nears the next
+  // node ring, the end wall ring thins; under WSA its vertex nodes are free to stay out, the end
+  // triangles become a roof over the corner, and a particle squeezed between platen and roof
+  // is pressed out through it (the paper preset at 12% strain). 0 = off.
+  double vertex_slope = 0.0;
+  // Not in the paper (0 for WRA; half of d50 for stabilised WSA): a node ring is promoted when
+  // a node comes within this distance [m] of its platen, not only when it crosses it. An end
+  // wall ring thinner than a particle radius holds no particle; under WSA its vertex nodes are
+  // then pinned to the next ring by `vertex_slope`, and the corner particles pressing on it
+  // raised the mean lateral pressure by up to 4.8% (paper preset, 12-13% strain) until the ring
+  // crossed.
+  double promote_gap = 0.0;
 };
 
 class FlexibleMesh final : public LateralBoundary<3> {
@@ -158,7 +174,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::uint64_t inverted_pieces = 0;   // normals that had to be flipped (Eq. 22 check), piece-steps
   std::uint64_t eliminated_rings = 0;  // node rings promoted to vertex rings
   std::uint64_t guarded_steps = 0;     // node-steps held by the overlap guard
-  std::uint64_t offset_limited_steps = 0;  // node-steps bounded by spec().node_offset
+  std::uint64_t offset_limited_steps = 0;  // node-steps bounded by spec().node_offset / vertex_slope
   std::vector<std::string> events;     // one line per elimination
 
  private:
@@ -173,9 +189,9 @@ class FlexibleMesh final : public LateralBoundary<3> {
   template <class F>
   void for_each_closed_face(const Walls<3>& w, F&& f) const;
   void promote(Walls<3>& walls, bool top, std::uint64_t step);
-  /// Bounds the radial part of node i's velocity v by spec_.node_offset (inward only if
-  /// `may_go_in`); true if it changed v.
-  bool limit_node_offset(const Walls<3>& walls, std::size_t i, Vec3& v, bool may_go_in, double v_max,
+  /// Bounds the radial part of node i's (ring k) velocity v by spec_.node_offset and, for a
+  /// vertex node, spec_.vertex_slope (inward only if `may_go_in`); true if it changed v.
+  bool limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in, double v_max,
                          double dt) const;
 
   FlexibleMeshSpec spec_;

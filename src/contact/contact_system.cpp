@@ -171,11 +171,9 @@ void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
   const std::size_t n = particles.size();
   grid_.build(std::span<const V>(particles.position), 2.0 * particles.max_radius() + settings_.skin,
               std::max<std::size_t>(8 * n, 64));
-  // Local slots in cell order (within a cell by slot: stable); ghosts keep theirs.
-  std::vector<std::uint32_t> order;
+  // Local slots in Morton order of their cells (within a cell by slot: stable); ghosts keep theirs.
+  std::vector<std::uint32_t> order = grid_.morton_order(particles.n_local);
   order.reserve(n);
-  for (std::uint32_t s : grid_.cell_order())
-    if (s < particles.n_local) order.push_back(s);
   for (std::size_t s = particles.n_local; s < n; ++s) order.push_back(static_cast<std::uint32_t>(s));
   bool identity = true;
   for (std::size_t k = 0; k < n && identity; ++k) identity = order[k] == k;
@@ -746,7 +744,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   struct Candidate {
     std::uint32_t entry;
     ClosestPoint<Dim> cp;
-    double distance;
+    double distance;  // signed: < 0 for a centre behind a one-sided piece
+    V normal;         // unit, from the centre towards the piece (mesh pieces)
     bool touching;
     int owner;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
     int shares;  // pieces the owned contact is split among
@@ -831,7 +830,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     cand.clear();
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
-      Candidate c{e, {}, 0.0, false, -1, 1};
+      Candidate c{e, {}, 0.0, V{}, false, -1, 1};
       const PieceKind kind = W.piece(p).kind;
       if (kind == PieceKind::Plane) {
         const Plane<Dim>& pl = W.plane_of(p);
@@ -848,6 +847,24 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.cp = closest_on_piece(W, p, x);
         c.distance = std::sqrt(c.cp.distance2);
         c.touching = c.distance < r && c.distance > 1e-12 * r;
+        if (c.touching) c.normal = (c.cp.point - x) / c.distance;
+        if constexpr (Dim == 3) {
+          // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
+          // centre pushed past the face, up to one radius, is still pushed back in, so that a
+          // soft membrane under a strong force chain holds its particle instead of passing it.
+          const auto& nd = W.piece(p).nodes;
+          const V a = W.node_position(nd[0]);
+          const V out = cross(W.node_position(nd[1]) - a, W.node_position(nd[2]) - a);
+          const double len = norm(out);
+          if (len > 0.0 && dot(c.cp.point - x, out) < 0.0) {  // the centre is outside the face's plane
+            c.normal = c.distance > 1e-12 * r ? (x - c.cp.point) / c.distance : out / len;
+            c.distance = -c.distance;
+            c.touching = c.distance > -r;
+          } else if (len > 0.0 && !c.touching && c.distance <= 1e-12 * r) {  // on the face
+            c.normal = out / len;
+            c.touching = true;
+          }
+        }
       }
       cand.push_back(c);
     }
@@ -893,7 +910,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         nrm = cylinder_distance(W.cylinder_of(p), x).outward;
         vwall = W.cylinder_of(p).radial_velocity * nrm;
       } else {
-        nrm = (c.cp.point - x) / c.distance;
+        nrm = c.normal;
         vwall = V{};
         for (int k = 0; k < Dim; ++k) vwall += c.cp.weights[k] * W.node_velocity(pc.nodes[k]);
       }

@@ -6,7 +6,9 @@
 //   (platens). One-sided: a centre behind the plane is still pushed out.
 // - Segment (2D) and triangle (3D): pieces over shared nodes. Nodes carry a
 //   velocity set by a boundary controller; a point on a piece moves with the
-//   velocity interpolated from its nodes. Two-sided.
+//   velocity interpolated from its nodes. Segments are two-sided; triangles
+//   one-sided (anticlockwise seen from outside): a centre up to one radius
+//   behind a triangle's plane is pushed back in.
 //
 // Every step the contact pass sums, per piece, the force the particles exert
 // on it, its normal part and the normal stiffness of its contacts: exactly

@@ -368,7 +368,9 @@ class Runner {
                            .overlap_guard = wsa_stable ? spec_.wsa_overlap_guard : 0.0,
                            .stiffness_weights = wsa_stable,
                            .node_offset = wsa_stable ? spec_.wsa_node_offset * d50_ : 0.0,
-                           .horizontal_nodes = wsa_stable},
+                           .radial_nodes = wsa_stable,
+                           .vertex_slope = wsa_stable ? 1.0 : 0.0,
+                           .promote_gap = wsa_stable ? 0.5 * d50_ : 0.0},
           platen_ids_, servo_settings()));
       if (announce)
         log(fmt::format("replace: mesh on the circumscribed circle R = {:.6g} m, area loss dS = {:.4f}%",

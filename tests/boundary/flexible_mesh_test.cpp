@@ -283,6 +283,21 @@ TEST(FlexibleMesh, AProtrudingNodePromotesItsWholeRingAndRetiresTheRingBeyond) {
   for (int j = 0; j < 30; ++j) EXPECT_EQ(rig.walls.node_position(rig.mesh.node(14, j))[2], zt - 0.01 * kDt);
 }
 
+TEST(FlexibleMesh, WithAPromotionGapARingIsPromotedBeforeItCrossesThePlaten) {
+  for (double gap : {0.0, 1.0}) {
+    FlexibleMeshSpec s = paper_spec();
+    s.promote_gap = gap;
+    Rig rig(s);
+    const double z14 = rig.walls.node_position(rig.mesh.node(14, 0))[2];
+    rig.walls.plane_of(rig.platens.top).point[2] = z14 + 0.5;  // half a metre above node ring 14
+    rig.after_move(3);
+    EXPECT_EQ(rig.mesh.top_ring(), gap > 0.0 ? 14 : 15);
+    if (gap > 0.0) {
+      for (int j = 0; j < 30; ++j) EXPECT_EQ(rig.walls.node_position(rig.mesh.node(14, j))[2], z14 + 0.5);
+    }
+  }
+}
+
 TEST(FlexibleMesh, PromotionAtTheBottomAndNeverPastTheLastWallRing) {
   FlexibleMeshSpec s = paper_spec();
   s.layers = 3;
@@ -491,6 +506,47 @@ TEST(FlexibleMesh, ANodeStaysWithinTheOffsetLimitOfItsNeighboursAndNeverGoesInAg
         EXPECT_NEAR(vr, 0.0, 1e-9);
         EXPECT_GE(rig.mesh.offset_limited_steps, 1u);
       }
+    }
+  }
+}
+
+TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfTheNextRing) {
+  // Vertex node (0, 3) one ring height (6.67 m) out from the mean of its two neighbours in node
+  // ring 1, its triangles overloaded: Eq. 23 drives it further out, a slope of 1 holds it.
+  for (double slope : {0.0, 1.0}) {
+    FlexibleMeshSpec s = paper_spec();
+    s.servo = MeshServo::Triangle;
+    s.project_normal = true;
+    s.vertex_slope = slope;
+    Rig rig(s);
+    const auto ln = static_cast<std::uint32_t>(3);
+    std::set<std::uint32_t> above;
+    for (std::size_t t : triangles_at(rig.mesh, ln))
+      for (std::uint32_t q : rig.mesh.triangle_nodes(t))
+        if (q >= 30) above.insert(q);
+    ASSERT_EQ(above.size(), 2u);
+    double r_next = 0.0, z_next = 0.0;
+    for (std::uint32_t q : above) {
+      const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
+      r_next += std::hypot(x[0], x[1]) / 2.0, z_next += x[2] / 2.0;
+    }
+    const NodeId id = rig.mesh.node(0, 3);
+    const Vec3 x0 = rig.walls.node_position(id);
+    const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
+    rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_next + (z_next - x0[2])) * e);
+    const ServoSettings sv = servo_settings();
+    for (std::size_t t : triangles_at(rig.mesh, ln)) {
+      PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+      l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
+      l.kn_sum = 1e8;
+    }
+    rig.control();
+    const double vr = dot(rig.walls.node_velocity(id), e);
+    if (slope == 0.0) {
+      EXPECT_GT(vr, 0.0);
+    } else {
+      EXPECT_NEAR(vr, 0.0, 1e-9);
+      EXPECT_EQ(rig.mesh.offset_limited_steps, 1u);
     }
   }
 }

@@ -51,8 +51,8 @@ struct TwoTriangles {
     auto& w = sim.walls();
     const NodeId a = w.add_node(Vec3{{0, 0, 0}}), b = w.add_node(Vec3{{1, 0, 0}});
     const NodeId c = w.add_node(Vec3{{1, 1, 0}}), d = w.add_node(Vec3{{0, 1, 0}});
-    w.add_piece({a, b, c});
-    w.add_piece({a, c, d});
+    w.add_piece({a, c, b});  // anticlockwise seen from outside (z < 0): the particles at z > 0
+    w.add_piece({a, d, c});
     sim.particles().add(0, centre, 0.1, 2650.0);
     sim.initialize();
     sim.contacts().update(sim.particles(), sim.walls());
@@ -68,6 +68,20 @@ TEST(SharedEdge, ParticleOnTheSharedEdgeGetsOneContactForceNotTwo) {
   EXPECT_NEAR(t.sim.particles().force[0][2], kn * 0.01, 1e-9 * kn);
   const double total = t.sim.walls().load(0).normal_force + t.sim.walls().load(1).normal_force;
   EXPECT_NEAR(total, kn * 0.01, 1e-9 * kn);
+}
+
+TEST(OneSidedTriangle, ACentrePushedBehindTheFaceIsPushedBackInAndOneFarBehindIsLeft) {
+  // Centre 0.02 behind the plane of triangle 1 (outside): overlap r + 0.02, the force inward (+z);
+  // inside at the same depth the overlap is r - 0.02. A two-sided face would push it out (-z).
+  TwoTriangles behind(Vec3{{0.3, 0.6, -0.02}});
+  const double kn = behind.sim.contacts().settings().wall[0].kn;
+  EXPECT_EQ(behind.sim.contacts().stats().wall_contacts, 1u);
+  EXPECT_NEAR(behind.sim.particles().force[0][2], kn * 0.12, 1e-9 * kn);
+  EXPECT_NEAR(behind.sim.walls().load(1).normal_force, kn * 0.12, 1e-9 * kn);
+  TwoTriangles inside(Vec3{{0.3, 0.6, 0.02}});
+  EXPECT_NEAR(inside.sim.particles().force[0][2], kn * 0.08, 1e-9 * kn);
+  TwoTriangles far(Vec3{{0.3, 0.6, -0.15}});  // more than a radius behind: not the particle's wall
+  EXPECT_EQ(far.sim.contacts().stats().wall_contacts, 0u);
 }
 
 TEST(SharedEdge, ParticleJustOffTheSharedEdgeTouchesOneFaceOnly) {
