@@ -156,31 +156,6 @@ class CellGrid {
 
   /// Slots in cell order (within a cell, by slot): the order of the last build.
   std::span<const std::uint32_t> cell_order() const { return sorted_; }
-  /// Slots [0, count) ordered by the Morton (Z-order) code of their cell, within a cell by
-  /// slot. Cells near in space are near in this order along every axis, not only along the
-  /// first (as in cell_order()), which keeps the partners of a particle in cache at large N.
-  std::vector<std::uint32_t> morton_order(std::size_t count) const {
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
-    keyed.reserve(count);
-    std::array<int, Dim> c{};
-    for (std::uint32_t s = 0; s < count && s < cell_of_.size(); ++s) {
-      unlinear(cell_of_[s], c);
-      keyed.emplace_back(morton(c), s);
-    }
-    std::sort(keyed.begin(), keyed.end());
-    std::vector<std::uint32_t> out(keyed.size());
-    for (std::size_t k = 0; k < keyed.size(); ++k) out[k] = keyed[k].second;
-    return out;
-  }
-  /// Bits of the cell coordinates interleaved (64 / Dim bits each; a grid has fewer cells).
-  static std::uint64_t morton(const std::array<int, Dim>& c) {
-    constexpr int bits = 64 / Dim;
-    std::uint64_t key = 0;
-    for (int b = 0; b < bits; ++b)
-      for (int d = 0; d < Dim; ++d)
-        key |= ((static_cast<std::uint64_t>(c[d]) >> b) & 1u) << (b * Dim + d);
-    return key;
-  }
   /// The slots were renumbered (slot s is now new_of_old[s]) without moving: the grid stays valid.
   void renumber(std::span<const std::uint32_t> new_of_old) {
     std::vector<std::uint32_t> cell_of(cell_of_.size());

@@ -171,9 +171,14 @@ void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
   const std::size_t n = particles.size();
   grid_.build(std::span<const V>(particles.position), 2.0 * particles.max_radius() + settings_.skin,
               std::max<std::size_t>(8 * n, 64));
-  // Local slots in Morton order of their cells (within a cell by slot: stable); ghosts keep theirs.
-  std::vector<std::uint32_t> order = grid_.morton_order(particles.n_local);
+  // Local slots in cell order (within a cell by slot: stable); ghosts keep theirs. Row-major cell
+  // order, not Morton: measured on the tiled dense packing, Morton was as fast at 27,600 spheres
+  // and 10-25% slower at 220,800 (the neighbours of a row-major sweep lie in nine sequential
+  // streams, which the hardware prefetcher follows; Z-order jumps at every block boundary).
+  std::vector<std::uint32_t> order;
   order.reserve(n);
+  for (std::uint32_t s : grid_.cell_order())
+    if (s < particles.n_local) order.push_back(s);
   for (std::size_t s = particles.n_local; s < n; ++s) order.push_back(static_cast<std::uint32_t>(s));
   bool identity = true;
   for (std::size_t k = 0; k < n && identity; ++k) identity = order[k] == k;

@@ -6,7 +6,7 @@
 // than half the skin, or particle plus wall motion exceeds it, or the walls
 // changed topology. History is keyed by particle identity (and piece id), so
 // it survives rebuilds and reordering of the particle store; refresh() sorts
-// the store into the Morton order of the cells at each rebuild (near in space, near in memory).
+// the store into cell order at each rebuild (near in space, near in memory).
 //
 // Threads: the slots are split into equal contiguous blocks, one per thread.
 // A thread evaluates the pairs its rows own and the wall contacts of its rows;
@@ -50,7 +50,7 @@ struct ContactSettings {
   double skin = 0.0;                  // [m] Verlet skin; 0: derived (0.2 rmin... set by the engine)
   ContactParams particle;             // particle-particle
   std::vector<ContactParams> wall{ContactParams{}};  // particle-wall, indexed by Piece::material
-  bool spatial_sort = true;           // refresh(): local slots put in Morton cell order at each rebuild
+  bool spatial_sort = true;           // refresh(): local slots put in cell order at each rebuild
 };
 
 /// Counts and sums of the last force pass.
@@ -73,7 +73,7 @@ class ContactSystem {
   /// Rebuilds the lists if the skin is used up. Returns true when it rebuilt.
   bool update(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
   /// update() for the engine: when it rebuilds and settings().spatial_sort is on, the local
-  /// slots are first put in Morton cell order, so that particles near in space are near in memory
+  /// slots are first put in cell order, so that particles near in space are near in memory
   /// (slots change; identities, history and the wall lists follow the particles).
   bool refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls);
   /// Whether the next update() rebuilds: stale, walls changed, or the skin is used up.

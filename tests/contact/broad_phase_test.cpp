@@ -93,25 +93,3 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
 
 }  // namespace
 }  // namespace flexdem
-
-namespace flexdem {
-namespace {
-
-TEST(BroadPhase, MortonOrderInterleavesTheCellCoordinatesAndKeepsSlotOrderWithinACell) {
-  EXPECT_EQ(CellGrid<3>::morton({1, 0, 0}), 1u);
-  EXPECT_EQ(CellGrid<3>::morton({0, 1, 0}), 2u);
-  EXPECT_EQ(CellGrid<3>::morton({0, 0, 1}), 4u);
-  EXPECT_EQ(CellGrid<3>::morton({1, 1, 1}), 7u);
-  EXPECT_EQ(CellGrid<3>::morton({2, 0, 0}), 8u);
-  EXPECT_EQ(CellGrid<3>::morton({3, 5, 6}), 0b110101011u);  // z y x per bit: 110 101 011
-  EXPECT_EQ(CellGrid<2>::morton({0x7fffffff, 0}), 0x1555555555555555u);
-  // Unit cells from the lowest corner (0.5, 0.5): slots 0 and 3 in cell (1, 1), 1 in (0, 0), 2 in (2, 0).
-  CellGrid<2> g;
-  const std::vector<Vec<2>> x{Vec<2>{{1.5, 1.5}}, Vec<2>{{0.5, 0.5}}, Vec<2>{{2.5, 0.5}}, Vec<2>{{1.7, 1.8}}};
-  g.build(x, 1.0, 100);
-  EXPECT_EQ(g.morton_order(4), (std::vector<std::uint32_t>{1, 0, 3, 2}));  // keys 0, 3, 3, 4
-  EXPECT_EQ(g.morton_order(2), (std::vector<std::uint32_t>{1, 0}));
-}
-
-}  // namespace
-}  // namespace flexdem
