@@ -509,6 +509,25 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
   return std::abs(omega) > 2.0 * kPi;
 }
 
+double FlexibleMesh::inner_radius(const Walls<3>& w) const {
+  double r2 = std::numeric_limits<double>::infinity();
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring;
+       ++t) {
+    const auto& tn = tri_nodes_[t];
+    for (int e = 0; e < 3; ++e) {  // squared distance of the axis from the edge's horizontal image
+      const Vec3 a = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>(e)]]));
+      const Vec3 b = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>((e + 1) % 3)]]));
+      const Vec3 ab = b - a;
+      const double l2 = dot(ab, ab);
+      const double s = l2 > 0.0 ? std::clamp(-dot(a, ab) / l2, 0.0, 1.0) : 0.0;
+      r2 = std::min(r2, norm2(a + s * ab));
+    }
+  }
+  // A hair inside, so that roundoff in the test cannot admit a point on the surface.
+  return std::isfinite(r2) ? std::sqrt(r2) * (1.0 - 1e-9) : 0.0;
+}
+
 std::vector<std::pair<double, double>> FlexibleMesh::profile(const Walls<3>& w) const {
   std::vector<std::pair<double, double>> out;
   out.reserve(static_cast<std::size_t>(top_ - bottom_ + 1));

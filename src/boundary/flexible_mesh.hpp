@@ -129,6 +129,10 @@ class FlexibleMesh final : public LateralBoundary<3> {
   double enclosed_volume(const Walls<3>& w) const override;
   /// Solid-angle (winding number) test over the same closed surface.
   bool contains(const Walls<3>& w, const Vec3& x) const override;
+  /// The least horizontal distance from the axis of the active triangles' edges (the closest
+  /// point of a triangle's horizontal image to the axis lies on an edge, the axis being inside):
+  /// nothing of the lateral surface is nearer the axis, so a point nearer lies inside.
+  double inner_radius(const Walls<3>& w) const override;
   /// (mean axial coordinate, mean horizontal radius) of each active node ring, bottom to top.
   std::vector<std::pair<double, double>> profile(const Walls<3>& w) const override;
   /// Active triangles whose image in the (R theta, z) plane of the cylinder is not

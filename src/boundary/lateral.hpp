@@ -56,6 +56,9 @@ class LateralBoundary : public WallController<Dim> {
   virtual double enclosed_volume(const Walls<Dim>& w) const = 0;
   /// True when x lies inside the boundary (axially between the platens is checked by the caller).
   virtual bool contains(const Walls<Dim>& w, const V& x) const = 0;
+  /// A horizontal distance from the axis within which every point axially strictly between the
+  /// platens is inside (contains() need not be asked); 0 when the boundary gives none.
+  virtual double inner_radius(const Walls<Dim>& /*w*/) const { return 0.0; }
   /// Horizontal distance of the boundary from the axis at its nodes / bins, for the
   /// bulge measure and the boundary shape plots: (axial coordinate, radius or x) pairs.
   virtual std::vector<std::pair<double, double>> profile(const Walls<Dim>& w) const = 0;

@@ -629,8 +629,16 @@ class Runner {
       if (slot < held.size()) held[slot] = 1;
     });
     std::size_t n = 0, beyond = 0;
+    // Centres nearer the axis than every point of the lateral boundary are inside without the
+    // exact test (the winding number over the mesh: most of the check's cost).
+    const double r_in = lateral_->inner_radius(W);
     for (std::size_t i = 0; i < p.n_local; ++i) {
       const V& x = p.position[i];
+      if (r_in > 0.0 && x[Dim - 1] > z0 && x[Dim - 1] < z1) {
+        double rh2 = 0.0;
+        for (int d = 0; d < Dim - 1; ++d) rh2 += x[d] * x[d];
+        if (rh2 < r_in * r_in) continue;
+      }
       if (!(x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x))) continue;
       if (held[i]) {
         ++beyond;

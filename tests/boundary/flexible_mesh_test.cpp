@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <memory>
+#include <random>
 #include <set>
 
 #include "engine/simulation.hpp"
@@ -549,6 +550,23 @@ TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfTheNextRing) {
       EXPECT_EQ(rig.mesh.offset_limited_steps, 1u);
     }
   }
+}
+
+TEST(FlexibleMesh, InnerRadiusIsTheRingChordsDistanceAndEveryPointWithinIsContained) {
+  Rig rig(paper_spec());
+  const double want = kR * std::cos(kPi / 30);  // the chords of a node ring; the slanted edges are farther
+  EXPECT_NEAR(rig.mesh.inner_radius(rig.walls), want, 1e-8 * kR);
+  EXPECT_LT(rig.mesh.inner_radius(rig.walls), want);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double r_in = rig.mesh.inner_radius(rig.walls);
+  for (int k = 0; k < 200; ++k) {
+    const double r = r_in * std::sqrt(u(rng)), a = 2 * kPi * u(rng), z = kH * (0.001 + 0.998 * u(rng));
+    EXPECT_TRUE(rig.mesh.contains(rig.walls, Vec3{{r * std::cos(a), r * std::sin(a), z}}));
+  }
+  // Just outside a chord's midpoint the exact test says outside: the radius is tight.
+  const double mid = 2 * kPi * 0.5 / 30;  // between nodes 0 and 1 of node ring 0 (angle 0, 2 pi / 30)
+  EXPECT_FALSE(rig.mesh.contains(rig.walls, Vec3{{1.001 * want * std::cos(mid), 1.001 * want * std::sin(mid), 0.3}}));
 }
 
 TEST(FlexibleMesh, ACoarseMeshTellsPointsJustInsideAFaceFromPointsJustOutside) {
