@@ -325,7 +325,7 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
   // the servo's own speed and the clamp speed (a node outside is brought back, not snapped),
   // and not inward while the guard holds the node.
   const double lo = (r_lo - r) / dt, hi = (r_hi - r) / dt;
-  double bounded = std::clamp(vr, std::min(lo, hi), std::max(lo, hi));
+  double bounded = std::clamp(vr, lo, hi);  // r_lo <= r_hi
   if (bounded == vr) return false;
   const double cap = std::max(std::abs(vr), v_max);
   bounded = std::clamp(bounded, may_go_in ? -cap : std::min(vr, 0.0), cap);

@@ -346,8 +346,10 @@ std::variant<toml::table, TomlFailure> parse_toml(std::string_view text, std::st
   } catch (const toml::parse_error& e) {
     // The sanitised text has one byte per column, so the failure's byte offset is direct.
     std::size_t at = 0;
-    for (std::size_t l = 1; l < static_cast<std::size_t>(e.source().begin.line) && at < text.size(); ++l)
-      at = text.find('\n', at) + 1;
+    for (std::size_t l = 1; l < static_cast<std::size_t>(e.source().begin.line) && at < text.size(); ++l) {
+      const std::size_t nl = text.find('\n', at);
+      at = nl == std::string_view::npos ? text.size() : nl + 1;  // a line past the last: the end
+    }
     at = std::min(text.size(), at + static_cast<std::size_t>(e.source().begin.column) - 1);
     if (at < text.size() && (static_cast<unsigned char>(text[at]) & 0x80))
       return failure_at(text, at, "a non-ASCII character outside a string or comment (keys and values other "
