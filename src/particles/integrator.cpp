@@ -1,6 +1,7 @@
 #include "particles/integrator.hpp"
 
 #include <cmath>
+#include <cstring>
 
 #include "core/parallel.hpp"
 #include "core/simd.hpp"
@@ -27,6 +28,7 @@ template <class T>
 }
 
 /// Particles [i, i + lanes<T>), none fixed: every lane the IEEE operations of the one-lane case.
+/// One component at a time, lanes = particles (gathers and scatters: the fallback and the tail).
 template <class T, int Dim>
 [[gnu::always_inline]] inline void advance_lanes(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s,
                                                  double dt, std::size_t i) {
@@ -57,9 +59,54 @@ template <class T, int Dim>
   }
 }
 
+template <class T>
+[[gnu::always_inline]] inline T load(const double* p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  return v;
+}
+template <class T>
+[[gnu::always_inline]] inline void store(double* p, const T& v) {
+  std::memcpy(p, &v, sizeof(T));
+}
+
+/// One C-component quantity (C = Dim: velocity and position; kRotDim: spin and rotation) of the
+/// L = lanes<T> particles from `first`, the same IEEE operations as advance_lanes, on contiguous
+/// memory: the C * L doubles of the block as C vectors, lane l of vector c being component
+/// (c L + l) % C of particle (c L + l) / C. No gathers: the loop streams.
+template <class T, int C>
+[[gnu::always_inline]] inline void advance_block(double* rate, double* value, const double* load_of, const T& inv,
+                                                 const T& mass, const double* gravity, double alpha, double dt) {
+  constexpr int L = simd::lanes<T>;
+  double inv_of[L], mass_of[L];
+  store(inv_of, inv);
+  store(mass_of, mass);
+  for (int c = 0; c < C; ++c) {
+    const T im = simd::make<T>([&](int l) { return inv_of[(c * L + l) / C]; });
+    T f = load<T>(load_of + c * L);
+    if (gravity) {
+      const T m = simd::make<T>([&](int l) { return mass_of[(c * L + l) / C]; });
+      f = f + m * simd::make<T>([&](int l) { return gravity[(c * L + l) % C]; });
+    }
+    T v = load<T>(rate + c * L);
+    v += damped(f, v, alpha) * im * dt;
+    store(rate + c * L, v);
+    store(value + c * L, load<T>(value + c * L) + v * dt);
+  }
+}
+
+/// The components of vectors [i, ...) as one array of doubles.
+template <int C>
+double* flat(std::vector<Vec<C>>& v, std::size_t i) {
+  return reinterpret_cast<double*>(v.data()) + i * C;
+}
+
 template <int Dim>
 void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, SlotRange r) {
-  constexpr int L = simd::kWidth;
+  constexpr int L = simd::kWidth, RD = kRotDim<Dim>;
+  static_assert(sizeof(Vec<Dim>) == Dim * sizeof(double) && sizeof(Rot<Dim>) == RD * sizeof(double),
+                "advance_block reads the vectors as contiguous doubles");
+  const double alpha = s.local_damping;
   const int* fixed = p.fixed.data();
   std::size_t i = r.first;
   // kWidth particles at a time; a block with a fixed particle one by one (fixed ones skipped).
@@ -67,7 +114,13 @@ void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, doub
     int any_fixed = 0;
     for (int l = 0; l < L; ++l) any_fixed |= fixed[i + static_cast<std::size_t>(l)];
     if (!any_fixed) {
-      advance_lanes<simd::wide>(p, s, dt, i);
+      using T = simd::wide;
+      const T m = load<T>(p.mass.data() + i);
+      const T inv_m = simd::splat<T>(1.0) / m;
+      const T inv_i = simd::splat<T>(1.0) / load<T>(p.inertia.data() + i);
+      advance_block<T, Dim>(flat(p.velocity, i), flat(p.position, i), flat(p.force, i), inv_m, m,
+                            s.gravity.c.data(), alpha, dt);
+      advance_block<T, RD>(flat(p.omega, i), flat(p.rotation, i), flat(p.moment, i), inv_i, m, nullptr, alpha, dt);
       continue;
     }
     for (int l = 0; l < L; ++l)
