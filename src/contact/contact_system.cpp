@@ -183,7 +183,7 @@ void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
   bool identity = true;
   for (std::size_t k = 0; k < n && identity; ++k) identity = order[k] == k;
   if (identity) return;
-  particles.permute(order);
+  particles.permute(order, sort_scratch_);
   std::vector<std::uint32_t> new_of_old(n);
   for (std::size_t k = 0; k < n; ++k) new_of_old[order[k]] = static_cast<std::uint32_t>(k);
   grid_.renumber(new_of_old);
@@ -191,6 +191,13 @@ void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
 }
 
 namespace {
+
+/// Room for n elements and a quarter more: a list that grows a little at each rebuild is
+/// not reallocated (and its fresh pages faulted in) every time.
+template <class T>
+void reserve_for(std::vector<T>& v, std::size_t n) {
+  if (v.capacity() < n) v.reserve(n + n / 4);
+}
 
 /// Sorts each CSR row of `values` by key(value) (rows are short: insertion sort).
 template <class T, class Key>
@@ -227,20 +234,27 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   const double skin = settings_.skin;
   const double rmax = particles.max_radius();
 
-  // The old lists, for the history transfer.
-  std::vector<std::uint32_t> old_pair_start, old_wall_start, moved_from;
-  std::vector<ParticleId> old_pair_jid, old_row_id;
-  std::vector<PieceId> old_wall_piece;
-  std::vector<ContactHistory<Dim>> old_pair_hist, old_wall_hist;
-  std::vector<double> old_pair_fn;
-  old_pair_start.swap(pair_start_);
-  old_pair_jid.swap(pair_jid_);
-  old_pair_hist.swap(pair_hist_);
-  old_pair_fn.swap(pair_fn_);
-  old_wall_start.swap(wall_start_);
-  old_wall_piece.swap(wall_piece_);
-  old_wall_hist.swap(wall_hist_);
-  old_row_id.swap(row_id_);
+  // The old lists, for the history transfer. Swapped, not moved: the new lists are built in
+  // the buffers of the lists before (their capacity kept: fresh pages cost a fault each, and
+  // in a virtual machine the faults took more time than the rest of the rebuild).
+  Lists& old = previous_;
+  old.pair_start.swap(pair_start_);
+  old.pair_jid.swap(pair_jid_);
+  old.pair_hist.swap(pair_hist_);
+  old.pair_fn.swap(pair_fn_);
+  old.wall_start.swap(wall_start_);
+  old.wall_piece.swap(wall_piece_);
+  old.wall_hist.swap(wall_hist_);
+  old.row_id.swap(row_id_);
+  const auto& old_pair_start = old.pair_start;
+  const auto& old_pair_jid = old.pair_jid;
+  const auto& old_pair_hist = old.pair_hist;
+  const auto& old_pair_fn = old.pair_fn;
+  const auto& old_wall_start = old.wall_start;
+  const auto& old_wall_piece = old.wall_piece;
+  const auto& old_wall_hist = old.wall_hist;
+  const auto& old_row_id = old.row_id;
+  std::vector<std::uint32_t> moved_from;
   moved_from.swap(moved_from_);
 
   // Restored history (checkpoint), keyed by identity.
@@ -290,11 +304,9 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   if (!grid_built)
     grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
-  struct Found {
-    std::uint32_t i, j;
-    int image;  // of j, seen from i
-  };
-  std::vector<std::vector<Found>> found(static_cast<std::size_t>(nt));
+  auto& found = found_;
+  if (found.size() < static_cast<std::size_t>(nt)) found.resize(static_cast<std::size_t>(nt));
+  for (auto& f : found) f.clear();
   const std::size_t cells = grid_.cell_count();
   const bool periodic = periodic_.any();
   for (int c = 0; c < kImageCodes<Dim>; ++c) image_shift_[static_cast<std::size_t>(c)] = grid_.image_shift(c);
@@ -321,6 +333,12 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     for (const auto& pr : pairs) ++pair_start_[pr.i + 1];
   for (std::size_t r = 0; r < n; ++r) pair_start_[r + 1] += pair_start_[r];
   const std::size_t np = pair_start_[n];
+  reserve_for(pair_j_, np);
+  reserve_for(pair_i_, np);
+  reserve_for(pair_jid_, np);
+  reserve_for(pair_hist_, np);
+  reserve_for(pair_fn_, np);
+  if (periodic) reserve_for(pair_img_, np);
   pair_j_.resize(np);
   pair_img_.resize(periodic ? np : 0);
   {
@@ -331,7 +349,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         pair_j_[fill[pr.i]++] = pr.j;
       }
   }
-  found.clear();
+  for (auto& f : found) f.clear();
   pair_hist_.assign(np, ContactHistory<Dim>{});
   pair_fn_.assign(np, 0.0);  // with the history: the last pass's normal force (see particle_rows)
   pair_jid_.resize(np);
@@ -379,7 +397,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   }
 
   // Particle-wall candidates within r + skin of an active piece.
-  std::vector<std::pair<std::uint32_t, PieceId>> near;
+  auto& near = near_;
+  near.clear();
   for (PieceId p = 0; p < walls.piece_count(); ++p) {
     const Piece<Dim>& pc = walls.piece(p);
     if (!pc.active) continue;
@@ -412,6 +431,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) near.push_back({i, p});
     });
   }
+  reserve_for(wall_piece_, near.size());
+  reserve_for(wall_hist_, near.size());
+  reserve_for(wall_fn_, near.size());
+  reserve_for(wall_point_, near.size());
   counting_csr(n, near, wall_start_, wall_piece_);
   sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
   const std::size_t nw = wall_piece_.size();

@@ -200,6 +200,24 @@ class ContactSystem {
   std::vector<std::uint32_t> moved_from_;   // refresh(): old slot of each slot, empty: unmoved
   std::uint64_t walls_version_ = ~std::uint64_t{0};
 
+  // The lists before the last rebuild (rebuild() builds the next ones in their buffers), and the
+  // scratch of the broad phase: kept to keep their capacity.
+  struct Lists {
+    std::vector<std::uint32_t> pair_start, wall_start;
+    std::vector<ParticleId> pair_jid, row_id;
+    std::vector<PieceId> wall_piece;
+    std::vector<ContactHistory<Dim>> pair_hist, wall_hist;
+    std::vector<double> pair_fn;
+  };
+  Lists previous_;
+  struct Found {
+    std::uint32_t i, j;
+    int image;  // of j, seen from i
+  };
+  std::vector<std::vector<Found>> found_;                    // per thread
+  std::vector<std::pair<std::uint32_t, PieceId>> near_;      // particle-wall candidates
+  std::vector<double> sort_scratch_;                         // sort_slots(): one array before
+
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
   std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;

@@ -21,7 +21,14 @@
 namespace flexdem::simd {
 
 #if FLEXDEM_SIMD
-#if defined(__AVX__)
+#if defined(__AVX512F__) && !defined(FLEXDEM_SIMD_256)
+typedef double pack __attribute__((vector_size(64)));
+// _mm512_sqrt_pd passes GCC 12 an undefined pass-through operand, which it flags as uninitialised.
+[[gnu::always_inline]] inline pack sqrt(pack x) {
+  const __m512d v = reinterpret_cast<__m512d>(x);
+  return reinterpret_cast<pack>(_mm512_mask_sqrt_pd(v, static_cast<__mmask8>(0xff), v));
+}
+#elif defined(__AVX__)
 typedef double pack __attribute__((vector_size(32)));
 [[gnu::always_inline]] inline pack sqrt(pack x) { return reinterpret_cast<pack>(_mm256_sqrt_pd(reinterpret_cast<__m256d>(x))); }
 #else

@@ -8,7 +8,10 @@
 // the hot loops and by ParticleId everywhere that must survive reordering.
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <span>
+#include <tuple>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -91,11 +94,10 @@ struct ParticleStore {
     return r;
   }
 
-  /// Calls f on every per-particle array (one place that lists them all).
+  /// Calls f on every per-particle array.
   template <class F>
   void for_each_array(F&& f) {
-    f(id), f(material), f(radius), f(mass), f(inertia), f(position), f(velocity);
-    f(omega), f(rotation), f(reference), f(force), f(moment), f(fixed);
+    std::apply([&](auto... m) { (f(this->*m), ...); }, arrays());
   }
 
   /// Exchanges two slots (spatial sorting); identities travel with the particles.
@@ -107,12 +109,28 @@ struct ParticleStore {
     for_each_array([&](auto& v) { v[to] = v[from]; });
   }
   /// Reorders all slots: slot k receives what slot order[k] held (order: a permutation of
-  /// [0, size())). Spatial sorting; identities travel with the particles.
-  void permute(std::span<const std::uint32_t> order) {
+  /// [0, size())). Spatial sorting; identities travel with the particles. Each array is
+  /// copied to `scratch` first (one array at a time, so it grows to the largest array only):
+  /// a store sorted again and again with the same scratch allocates nothing after the first.
+  void permute(std::span<const std::uint32_t> order, std::vector<double>& scratch) {
     for_each_array([&](auto& v) {
-      auto old = v;
+      using T = typename std::decay_t<decltype(v)>::value_type;
+      static_assert(std::is_trivially_copyable_v<T> && alignof(T) <= alignof(double));
+      const std::size_t bytes = v.size() * sizeof(T);
+      if (scratch.size() * sizeof(double) < bytes) scratch.resize((bytes + sizeof(double) - 1) / sizeof(double));
+      if (bytes > 0) std::memcpy(scratch.data(), v.data(), bytes);
+      const T* old = reinterpret_cast<const T*>(scratch.data());
       for (std::size_t k = 0; k < order.size(); ++k) v[k] = old[order[k]];
     });
+  }
+
+ private:
+  /// The per-particle arrays (the one place that lists them all).
+  static constexpr auto arrays() {
+    return std::make_tuple(&ParticleStore::id, &ParticleStore::material, &ParticleStore::radius, &ParticleStore::mass,
+                           &ParticleStore::inertia, &ParticleStore::position, &ParticleStore::velocity,
+                           &ParticleStore::omega, &ParticleStore::rotation, &ParticleStore::reference,
+                           &ParticleStore::force, &ParticleStore::moment, &ParticleStore::fixed);
   }
 };
 
