@@ -544,8 +544,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
       h.force.assign(n, V{});
       h.moment.assign(n, R{});
     }
-    h.lo = ~std::size_t{0};
-    h.hi = 0;
+    h.touched.assign(n / Halo::kChunk + 1, 0);
   }
   std::vector<PassStats> pp(static_cast<std::size_t>(nt)), wp(static_cast<std::size_t>(nt));
   int team = 1;
@@ -562,12 +561,17 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     for (int u = 0; u < m; ++u) {
       if (u == t) continue;
       Halo& h = halo_[static_cast<std::size_t>(u)];
-      const std::size_t first = std::max(own.first, h.lo), last = std::min(own.last, h.hi + 1);
-      for (std::size_t k = first; k < last; ++k) {
-        particles.force[k] += h.force[k];
-        particles.moment[k] += h.moment[k];
-        h.force[k] = V{};
-        h.moment[k] = R{};
+      if (own.first >= own.last) continue;
+      for (std::size_t c = own.first / Halo::kChunk; c <= (own.last - 1) / Halo::kChunk; ++c) {
+        if (!h.touched[c]) continue;
+        const std::size_t first = std::max(own.first, c * Halo::kChunk);
+        const std::size_t last = std::min(own.last, (c + 1) * Halo::kChunk);
+        for (std::size_t k = first; k < last; ++k) {
+          particles.force[k] += h.force[k];
+          particles.moment[k] += h.moment[k];
+          h.force[k] = V{};
+          h.moment[k] = R{};
+        }
       }
     }
     // Walls: each thread its own rows, loads into its own buffer (thread 0: the walls').
@@ -682,7 +686,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   R* M = P.moment.data();
   V* HF = halo ? halo->force.data() : nullptr;
   R* HM = halo ? halo->moment.data() : nullptr;
-  std::size_t lo = ~std::size_t{0}, hi = 0;
+  std::uint8_t* touched = halo ? halo->touched.data() : nullptr;
   const std::uint32_t* pi = pair_i_.data();
   const std::uint32_t* pj = pair_j_.data();
   const std::uint8_t* img = pair_img_.data();
@@ -718,8 +722,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       } else {
         HF[j] -= f;
         HM[j] += mj;
-        lo = std::min<std::size_t>(lo, j);
-        hi = std::max<std::size_t>(hi, j);
+        touched[j / Halo::kChunk] = 1;
       }
       ContactHistory<Dim>& h = hist[e];
       for (int c = 0; c < Dim; ++c) h.shear_force[c] = b.shear[c][k];
@@ -759,10 +762,6 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     }
   }
   flush(count, gone);
-  if (halo) {
-    halo->lo = lo;
-    halo->hi = hi;
-  }
   st = s;
 }
 

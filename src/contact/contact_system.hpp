@@ -154,9 +154,10 @@ class ContactSystem {
   /// One thread's share of the particle pass: its rows, forces on its own slots written
   /// directly, on other slots into its buffer (halo, combined afterwards in thread order).
   struct Halo {
+    static constexpr std::size_t kChunk = 64;  // slots per flag of `touched`
     std::vector<V> force;
     std::vector<R> moment;
-    std::size_t lo = ~std::size_t{0}, hi = 0;  // slots written, [lo, hi]
+    std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass
   };
 
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
