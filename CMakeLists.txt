@@ -23,6 +23,10 @@ find_package(OpenMP)
 
 add_library(flexdem_warnings INTERFACE)
 target_compile_options(flexdem_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${FLEXDEM_WERROR}>:-Werror>)
+# No contraction of a * b + c into a fused multiply-add (GCC contracts by default in C++ once
+# the target has FMA, as -march=native does): every SIMD lane of the contact kernel then does
+# the IEEE operations of the scalar law, and a native build gives the portable build's numbers.
+target_compile_options(flexdem_warnings INTERFACE -ffp-contract=off)
 if(FLEXDEM_NATIVE)
   target_compile_options(flexdem_warnings INTERFACE -march=native)
 endif()
