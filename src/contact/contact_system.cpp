@@ -472,6 +472,28 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
 }
 
 template <int Dim>
+void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
+  if constexpr (Dim == 3) {
+    face_.resize(walls.piece_count());
+    for (PieceId p = 0; p < walls.piece_count(); ++p) {
+      const Piece<Dim>& pc = walls.piece(p);
+      FacePlane& f = face_[p];
+      f.valid = false;
+      if (pc.kind != PieceKind::Triangle || !pc.active) continue;
+      const V a = walls.node_position(pc.nodes[0]);
+      f.out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
+      f.length = norm(f.out);
+      if (!(f.length > 0.0)) continue;
+      f.normal = f.out / f.length;
+      f.offset = dot(f.normal, a);
+      f.valid = true;
+    }
+  } else {
+    (void)walls;
+  }
+}
+
+template <int Dim>
 void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx) {
   force_pass(particles, walls, ctx, false);
 }
@@ -508,6 +530,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     if (clear) clear_forces(particles, SlotRange{0, n});
     return;
   }
+  if constexpr (Dim == 3) face_planes(walls);
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   const bool periodic = !pair_img_.empty();
@@ -871,6 +894,15 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
+        if constexpr (Dim == 3) {
+          // Farther from the triangle's plane than the radius (a margin above roundoff): the
+          // closest point is farther still, on either side, so the candidate cannot touch.
+          const FacePlane& f = face_[p];
+          if (f.valid && std::abs(dot(f.normal, x) - f.offset) > r * (1.0 + 1e-9)) {
+            cand.push_back(c);
+            continue;
+          }
+        }
         c.cp = closest_on_piece(W, p, x);
         c.distance = std::sqrt(c.cp.distance2);
         c.touching = c.distance < r && c.distance > 1e-12 * r;
@@ -879,16 +911,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
           // centre pushed past the face, up to one radius, is still pushed back in, so that a
           // soft membrane under a strong force chain holds its particle instead of passing it.
-          const auto& nd = W.piece(p).nodes;
-          const V a = W.node_position(nd[0]);
-          const V out = cross(W.node_position(nd[1]) - a, W.node_position(nd[2]) - a);
-          const double len = norm(out);
-          if (len > 0.0 && dot(c.cp.point - x, out) < 0.0) {  // the centre is outside the face's plane
-            c.normal = c.distance > 1e-12 * r ? (x - c.cp.point) / c.distance : out / len;
+          const FacePlane& f = face_[p];  // this pass's plane of the triangle
+          if (f.valid && dot(c.cp.point - x, f.out) < 0.0) {  // the centre is outside the face's plane
+            c.normal = c.distance > 1e-12 * r ? (x - c.cp.point) / c.distance : f.normal;
             c.distance = -c.distance;
             c.touching = c.distance > -r;
-          } else if (len > 0.0 && !c.touching && c.distance <= 1e-12 * r) {  // on the face
-            c.normal = out / len;
+          } else if (f.valid && !c.touching && c.distance <= 1e-12 * r) {  // on the face
+            c.normal = f.normal;
             c.touching = true;
           }
         }

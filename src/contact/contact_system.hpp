@@ -167,6 +167,8 @@ class ContactSystem {
   void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st);
   void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
                  PassStats& st);
+  /// face_ for this pass: the plane of every active triangle (3D).
+  void face_planes(const Walls<Dim>& walls);
 
   ContactSettings settings_;
   mutable ContactStats stats_;
@@ -218,6 +220,17 @@ class ContactSystem {
   std::vector<std::vector<Found>> found_;                    // per thread
   std::vector<std::pair<std::uint32_t, PieceId>> near_;      // particle-wall candidates
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
+
+  // The plane of each triangle piece in this force pass (indexed by piece; 3D): wall_rows culls
+  // the candidates farther from it than their radius and takes the one-sided test from it.
+  struct FacePlane {
+    V out{};             // (b - a) x (c - a): outward, twice the area
+    double length = 0.0; // |out|
+    V normal{};          // out / |out|
+    double offset = 0.0; // normal . a
+    bool valid = false;  // an active triangle of non-zero area
+  };
+  std::vector<FacePlane> face_;
 
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
