@@ -105,10 +105,13 @@ def ensure_peers(install):
     subprocess.run(["apt-get", "install", "-y", "-qq", *missing], check=True, env=env, stdout=subprocess.DEVNULL)
 
 
+BIND = "core"  # mpirun --bind-to (set from --bind)
+
+
 def mpi(ranks):
     if ranks <= 1:
         return []
-    return ["mpirun", "-np", str(ranks), "--bind-to", "none"]
+    return ["mpirun", "-np", str(ranks), "--bind-to", BIND]
 
 
 def run(cmd, env, cwd):
@@ -161,6 +164,9 @@ def main():
     ap.add_argument("--no-install", action="store_true")
     ap.add_argument("--wait-policy", default="passive",
                     help="OMP_WAIT_POLICY for flexdem (passive: waiting threads sleep; see bench/README.md)")
+    ap.add_argument("--bind", choices=["core", "none"], default="core",
+                    help="core: each MPI rank and each flexdem thread bound to its own core (mpirun --bind-to core, "
+                         "OMP_PROC_BIND=true OMP_PLACES=cores); none: left to the scheduler")
     args = ap.parse_args()
     args.peer_bench = (Path(args.build) / "bench" / "peer_bench").resolve()
     if not args.peer_bench.exists():
@@ -173,7 +179,14 @@ def main():
     if any(c in ("lammps", "liggghts") for c in codes):
         ensure_peers(not args.no_install)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMP_WAIT_POLICY=args.wait_policy, OMP_PROC_BIND="false")
+               OMP_WAIT_POLICY=args.wait_policy)
+    global BIND
+    BIND = args.bind
+    if args.bind == "core":
+        env.update(OMP_PROC_BIND="true", OMP_PLACES="cores")
+    else:
+        env.update(OMP_PROC_BIND="false")
+        env.pop("OMP_PLACES", None)
     env.pop("OMP_NUM_THREADS", None)
     for d in dims:
         if not (cache / f"packing{d}d.data").exists():

@@ -426,8 +426,26 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       lo[d] -= reach;
       hi[d] += reach;
     }
+    // A triangle's plane first: a centre farther from it than r + skin (with a margin above
+    // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
+    V normal{};
+    double offset = 0.0;
+    bool culls = false;
+    if constexpr (Dim == 3) {
+      if (pc.kind == PieceKind::Triangle) {
+        const V a = walls.node_position(pc.nodes[0]);
+        const V out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
+        const double len = norm(out);
+        if (len > 0.0) {
+          normal = out / len;
+          offset = dot(normal, a);
+          culls = true;
+        }
+      }
+    }
     grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
       const double r = particles.radius[i] + skin;
+      if (culls && std::abs(dot(normal, particles.position[i]) - offset) > r * (1.0 + 1e-9)) return;
       if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) near.push_back({i, p});
     });
   }
