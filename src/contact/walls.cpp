@@ -61,20 +61,34 @@ void Walls<Dim>::clear_loads() {
 
 template <int Dim>
 void Walls<Dim>::advance(double dt) {
-  double m2 = 0.0;
-  for (auto& pl : planes_) {
-    pl.point += pl.velocity * dt;
-    m2 = std::max(m2, norm2(pl.velocity));
+  for (auto& pl : planes_) pl.point += pl.velocity * dt;
+  for (auto& c : cylinders_) c.radius += c.radial_velocity * dt;
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
+  if (plane_ref_.size() != planes_.size() || cylinder_ref_.size() != cylinders_.size() ||
+      node_ref_.size() != node_pos_.size()) {
+    // Pieces added since the last reset (no rebuild yet): the path-length bound, as a fallback.
+    double m2 = 0.0;
+    for (const auto& pl : planes_) m2 = std::max(m2, norm2(pl.velocity));
+    for (const auto& c : cylinders_) m2 = std::max(m2, c.radial_velocity * c.radial_velocity);
+    for (const auto& v : node_vel_) m2 = std::max(m2, norm2(v));
+    max_motion_ += std::sqrt(m2) * dt;
+    return;
   }
-  for (auto& c : cylinders_) {
-    c.radius += c.radial_velocity * dt;
-    m2 = std::max(m2, c.radial_velocity * c.radial_velocity);
-  }
-  for (std::size_t n = 0; n < node_pos_.size(); ++n) {
-    node_pos_[n] += node_vel_[n] * dt;
-    m2 = std::max(m2, norm2(node_vel_[n]));
-  }
-  max_motion_ += std::sqrt(m2) * dt;
+  double d2 = 0.0, dr = 0.0;
+  for (std::size_t k = 0; k < planes_.size(); ++k) d2 = std::max(d2, norm2(planes_[k].point - plane_ref_[k]));
+  for (std::size_t k = 0; k < cylinders_.size(); ++k) dr = std::max(dr, std::abs(cylinders_[k].radius - cylinder_ref_[k]));
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) d2 = std::max(d2, norm2(node_pos_[n] - node_ref_[n]));
+  max_motion_ = std::max({max_motion_, std::sqrt(d2), dr});
+}
+
+template <int Dim>
+void Walls<Dim>::reset_motion() {
+  max_motion_ = 0.0;
+  plane_ref_.resize(planes_.size());
+  for (std::size_t k = 0; k < planes_.size(); ++k) plane_ref_[k] = planes_[k].point;
+  cylinder_ref_.resize(cylinders_.size());
+  for (std::size_t k = 0; k < cylinders_.size(); ++k) cylinder_ref_[k] = cylinders_[k].radius;
+  node_ref_ = node_pos_;
 }
 
 template <int Dim>

@@ -96,9 +96,11 @@ class Walls {
 
   /// Moves a node by hand (vertex reset, protruding node): counted for the skin.
   void set_node_position(NodeId n, const V& x) {
-    const double d = norm(x - node_pos_[n]);
-    max_motion_ = max_motion_ > d ? max_motion_ : d;
     node_pos_[n] = x;
+    if (n < node_ref_.size()) {
+      const double d = norm(x - node_ref_[n]);
+      max_motion_ = max_motion_ > d ? max_motion_ : d;
+    }
   }
   V& node_position(NodeId n) { return node_pos_[n]; }
   const V& node_position(NodeId n) const { return node_pos_[n]; }
@@ -112,9 +114,12 @@ class Walls {
 
   /// Moves planes and nodes with their velocities; remembers how far (for the Verlet skin).
   void advance(double dt);
-  /// Largest displacement of any plane or node since the last reset_motion().
+  /// Bound on how far any point of any piece is from where it was at the last reset_motion():
+  /// the largest displacement of a plane's point, a cylinder's radius or a node since then (a
+  /// triangle's or segment's points are convex combinations of its nodes'). Displacements, not
+  /// path lengths: a servo that jitters back and forth does not use up the skin.
   double max_motion() const { return max_motion_; }
-  void reset_motion() { max_motion_ = 0.0; }
+  void reset_motion();
   /// Marks the contact lists stale: topology or a position changed by hand.
   void touch() { ++version_; }
   std::uint64_t version() const { return version_; }
@@ -127,6 +132,7 @@ class Walls {
   void archive(Archive& a) {
     a.vec(planes_), a.vec(cylinders_), a.vec(pieces_), a.vec(loads_), a.vec(node_pos_), a.vec(node_vel_);
     a.pod(max_motion_), a.pod(version_);
+    a.vec(plane_ref_), a.vec(cylinder_ref_), a.vec(node_ref_);
   }
 
  private:
@@ -140,6 +146,10 @@ class Walls {
   std::vector<V> node_vel_;
   double max_motion_ = 0.0;
   std::uint64_t version_ = 0;
+  // Where the planes' points, the cylinders' radii and the nodes were at the last reset_motion().
+  std::vector<V> plane_ref_;
+  std::vector<double> cylinder_ref_;
+  std::vector<V> node_ref_;
 };
 
 extern template class Walls<2>;

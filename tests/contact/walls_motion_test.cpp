@@ -1,0 +1,64 @@
+// Walls::max_motion, the walls' share of the Verlet skin: the displacement since the lists
+// were built, not the path length, so a servo that jitters does not force rebuilds, while
+// steady motion and moves by hand are counted in full.
+#include <gtest/gtest.h>
+
+#include "contact/walls.hpp"
+
+namespace flexdem {
+namespace {
+
+TEST(WallsMotion, AJitteringNodeUsesOneStepOfTheSkinNotThePathLength) {
+  Walls<3> w;
+  const NodeId n = w.add_node(Vec<3>{{{1.0, 0.0, 0.0}}});
+  w.reset_motion();
+  const double dt = 1e-3, speed = 2.0;
+  for (int k = 0; k < 1000; ++k) {
+    w.node_velocity(n) = Vec<3>{{{k % 2 == 0 ? speed : -speed, 0.0, 0.0}}};
+    w.advance(dt);
+  }
+  // path length 2 m, displacement at most one step (2 mm)
+  EXPECT_LE(w.max_motion(), speed * dt * (1.0 + 1e-9));
+  EXPECT_GT(w.max_motion(), 0.0);
+}
+
+TEST(WallsMotion, SteadyMotionOfNodesPlanesAndCylindersIsCountedInFull) {
+  Walls<3> w;
+  const NodeId n = w.add_node(Vec<3>{{{0.0, 0.0, 0.0}}});
+  Plane<3> pl;
+  pl.point = Vec<3>{{{0.0, 0.0, -5.0}}};
+  pl.normal = Vec<3>{{{0.0, 0.0, 1.0}}};
+  const PieceId p = w.add_plane(pl);
+  Cylinder c;
+  c.radius = 10.0;
+  const PieceId cy = w.add_cylinder(c);
+  w.reset_motion();
+  const double dt = 1e-3;
+  w.node_velocity(n) = Vec<3>{{{0.3, 0.4, 0.0}}};  // 0.5 m/s
+  for (int k = 0; k < 100; ++k) w.advance(dt);
+  EXPECT_NEAR(w.max_motion(), 0.05, 1e-12);
+  w.node_velocity(n) = Vec<3>{};
+  w.plane_of(p).velocity = Vec<3>{{{0.0, 0.0, 1.0}}};  // 1 m/s
+  for (int k = 0; k < 100; ++k) w.advance(dt);
+  EXPECT_NEAR(w.max_motion(), 0.1, 1e-12);
+  w.plane_of(p).velocity = Vec<3>{};
+  w.cylinder_of(cy).radial_velocity = -3.0;
+  for (int k = 0; k < 100; ++k) w.advance(dt);
+  EXPECT_NEAR(w.max_motion(), 0.3, 1e-12);
+  w.reset_motion();
+  EXPECT_EQ(w.max_motion(), 0.0);
+}
+
+TEST(WallsMotion, AMoveByHandCountsAtOnce) {
+  Walls<2> w;
+  const NodeId a = w.add_node(Vec<2>{{{0.0, 0.0}}});
+  w.add_node(Vec<2>{{{1.0, 0.0}}});
+  w.reset_motion();
+  w.set_node_position(a, Vec<2>{{{0.0, 0.25}}});
+  EXPECT_DOUBLE_EQ(w.max_motion(), 0.25);
+  w.advance(1e-3);  // at rest: the jump stays counted
+  EXPECT_DOUBLE_EQ(w.max_motion(), 0.25);
+}
+
+}  // namespace
+}  // namespace flexdem
