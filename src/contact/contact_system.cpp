@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <utility>
 
 namespace flexdem {
@@ -428,24 +427,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
     // A triangle's plane first: a centre farther from it than r + skin (with a margin above
     // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
-    V normal{};
-    double offset = 0.0;
-    bool culls = false;
-    if constexpr (Dim == 3) {
-      if (pc.kind == PieceKind::Triangle) {
-        const V a = walls.node_position(pc.nodes[0]);
-        const V out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
-        const double len = norm(out);
-        if (len > 0.0) {
-          normal = out / len;
-          offset = dot(normal, a);
-          culls = true;
-        }
-      }
-    }
+    const FacePlane f = face_plane(walls, p);
     grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
       const double r = particles.radius[i] + skin;
-      if (culls && std::abs(dot(normal, particles.position[i]) - offset) > r * (1.0 + 1e-9)) return;
+      if (f.valid && std::abs(dot(f.normal, particles.position[i]) - f.offset) > r * (1.0 + 1e-9)) return;
       if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) near.push_back({i, p});
     });
   }
@@ -489,23 +474,32 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   ++stats_.rebuilds;
 }
 
+/// The plane of triangle piece p (invalid for another kind or a degenerate triangle).
+template <int Dim>
+typename ContactSystem<Dim>::FacePlane ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p) {
+  FacePlane f;
+  if constexpr (Dim == 3) {
+    const Piece<Dim>& pc = walls.piece(p);
+    if (pc.kind != PieceKind::Triangle) return f;
+    const V a = walls.node_position(pc.nodes[0]);
+    f.out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
+    const double length = norm(f.out);
+    if (!(length > 0.0)) return f;
+    f.normal = f.out / length;
+    f.offset = dot(f.normal, a);
+    f.valid = true;
+  } else {
+    (void)walls, (void)p;
+  }
+  return f;
+}
+
 template <int Dim>
 void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
   if constexpr (Dim == 3) {
     face_.resize(walls.piece_count());
-    for (PieceId p = 0; p < walls.piece_count(); ++p) {
-      const Piece<Dim>& pc = walls.piece(p);
-      FacePlane& f = face_[p];
-      f.valid = false;
-      if (pc.kind != PieceKind::Triangle || !pc.active) continue;
-      const V a = walls.node_position(pc.nodes[0]);
-      f.out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
-      f.length = norm(f.out);
-      if (!(f.length > 0.0)) continue;
-      f.normal = f.out / f.length;
-      f.offset = dot(f.normal, a);
-      f.valid = true;
-    }
+    for (PieceId p = 0; p < walls.piece_count(); ++p)
+      face_[p] = walls.piece(p).active ? face_plane(walls, p) : FacePlane{};
   } else {
     (void)walls;
   }
@@ -656,11 +650,6 @@ struct PairBatch {
   bool sliding[B];
 };
 
-template <class T>
-[[gnu::always_inline]] inline void store(double* p, const T& v) {
-  std::memcpy(p, &v, sizeof(T));
-}
-
 /// Evaluates batch entries [k, k + lanes<T>) in the lanes of T.
 template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 [[gnu::always_inline]] inline void evaluate_lanes(PairBatch<Dim, B>& b, int k, const ParticleStore<Dim>& P,
@@ -698,15 +687,15 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
   }
   kernel::evaluate<T, Dim, Rolling, Damping>(q, law, dt);
   for (int c = 0; c < Dim; ++c) {
-    store(&b.force[c][k], q.force.c[c]);
-    store(&b.shear[c][k], q.shear.c[c]);
+    simd::store(&b.force[c][k], q.force.c[c]);
+    simd::store(&b.shear[c][k], q.shear.c[c]);
   }
   for (int c = 0; c < RD; ++c) {
-    store(&b.moment_i[c][k], q.moment_i.c[c]);
-    store(&b.moment_j[c][k], q.moment_j.c[c]);
-    if constexpr (Rolling) store(&b.rolling[c][k], q.rolling.c[c]);
+    simd::store(&b.moment_i[c][k], q.moment_i.c[c]);
+    simd::store(&b.moment_j[c][k], q.moment_j.c[c]);
+    if constexpr (Rolling) simd::store(&b.rolling[c][k], q.rolling.c[c]);
   }
-  store(&b.normal_force[k], q.normal_force);
+  simd::store(&b.normal_force[k], q.normal_force);
   for (int l = 0; l < simd::lanes<T>; ++l) b.sliding[k + l] = simd::test(q.sliding, l);
 }
 

@@ -225,12 +225,12 @@ class ContactSystem {
   // the candidates farther from it than their radius and takes the one-sided test from it.
   struct FacePlane {
     V out{};             // (b - a) x (c - a): outward, twice the area
-    double length = 0.0; // |out|
     V normal{};          // out / |out|
     double offset = 0.0; // normal . a
     bool valid = false;  // an active triangle of non-zero area
   };
   std::vector<FacePlane> face_;
+  static FacePlane face_plane(const Walls<Dim>& walls, PieceId p);
 
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;

@@ -69,6 +69,18 @@ template <class T>
   }
 }
 
+/// lanes<T> doubles from memory (any alignment), and back.
+template <class T>
+[[gnu::always_inline]] inline T load(const double* p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  return v;
+}
+template <class T>
+[[gnu::always_inline]] inline void store(double* p, const T& v) {
+  std::memcpy(p, &v, sizeof(T));
+}
+
 /// Lane k of v (v itself for double).
 template <class T>
 [[gnu::always_inline]] inline double lane(const T& v, int k) {

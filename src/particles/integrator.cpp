@@ -1,7 +1,6 @@
 #include "particles/integrator.hpp"
 
 #include <cmath>
-#include <cstring>
 
 #include "core/parallel.hpp"
 #include "core/simd.hpp"
@@ -59,19 +58,8 @@ template <class T, int Dim>
   }
 }
 
-template <class T>
-[[gnu::always_inline]] inline T load(const double* p) {
-  T v;
-  std::memcpy(&v, p, sizeof(T));
-  return v;
-}
-template <class T>
-[[gnu::always_inline]] inline void store(double* p, const T& v) {
-  std::memcpy(p, &v, sizeof(T));
-}
-
 /// One C-component quantity (C = Dim: velocity and position; kRotDim: spin and rotation) of the
-/// L = lanes<T> particles from `first`, the same IEEE operations as advance_lanes, on contiguous
+/// L = lanes<T> particles at `rate`, `value` and `load_of`, the same IEEE operations as advance_lanes, on contiguous
 /// memory: the C * L doubles of the block as C vectors, lane l of vector c being component
 /// (c L + l) % C of particle (c L + l) / C. No gathers: the loop streams.
 template <class T, int C>
@@ -79,19 +67,19 @@ template <class T, int C>
                                                  const T& mass, const double* gravity, double alpha, double dt) {
   constexpr int L = simd::lanes<T>;
   double inv_of[L], mass_of[L];
-  store(inv_of, inv);
-  store(mass_of, mass);
+  simd::store(inv_of, inv);
+  simd::store(mass_of, mass);
   for (int c = 0; c < C; ++c) {
     const T im = simd::make<T>([&](int l) { return inv_of[(c * L + l) / C]; });
-    T f = load<T>(load_of + c * L);
+    T f = simd::load<T>(load_of + c * L);
     if (gravity) {
       const T m = simd::make<T>([&](int l) { return mass_of[(c * L + l) / C]; });
       f = f + m * simd::make<T>([&](int l) { return gravity[(c * L + l) % C]; });
     }
-    T v = load<T>(rate + c * L);
+    T v = simd::load<T>(rate + c * L);
     v += damped(f, v, alpha) * im * dt;
-    store(rate + c * L, v);
-    store(value + c * L, load<T>(value + c * L) + v * dt);
+    simd::store(rate + c * L, v);
+    simd::store(value + c * L, simd::load<T>(value + c * L) + v * dt);
   }
 }
 
@@ -115,9 +103,9 @@ void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, doub
     for (int l = 0; l < L; ++l) any_fixed |= fixed[i + static_cast<std::size_t>(l)];
     if (!any_fixed) {
       using T = simd::wide;
-      const T m = load<T>(p.mass.data() + i);
+      const T m = simd::load<T>(p.mass.data() + i);
       const T inv_m = simd::splat<T>(1.0) / m;
-      const T inv_i = simd::splat<T>(1.0) / load<T>(p.inertia.data() + i);
+      const T inv_i = simd::splat<T>(1.0) / simd::load<T>(p.inertia.data() + i);
       advance_block<T, Dim>(flat(p.velocity, i), flat(p.position, i), flat(p.force, i), inv_m, m,
                             s.gravity.c.data(), alpha, dt);
       advance_block<T, RD>(flat(p.omega, i), flat(p.rotation, i), flat(p.moment, i), inv_i, m, nullptr, alpha, dt);
