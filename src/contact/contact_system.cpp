@@ -441,9 +441,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   counting_csr(n, near, wall_start_, wall_piece_);
   sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
   const std::size_t nw = wall_piece_.size();
-  wall_row_list_.clear();
+  wall_rows_.clear();
   for (std::size_t k = 0; k < n; ++k)
-    if (wall_start_[k + 1] > wall_start_[k]) wall_row_list_.push_back(static_cast<std::uint32_t>(k));
+    if (wall_start_[k + 1] > wall_start_[k])
+      wall_rows_.push_back({static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1]});
   wall_hist_.assign(nw, ContactHistory<Dim>{});
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
@@ -482,11 +483,18 @@ typename ContactSystem<Dim>::FacePlane ContactSystem<Dim>::face_plane(const Wall
     const Piece<Dim>& pc = walls.piece(p);
     if (pc.kind != PieceKind::Triangle) return f;
     const V a = walls.node_position(pc.nodes[0]);
-    f.out = cross(walls.node_position(pc.nodes[1]) - a, walls.node_position(pc.nodes[2]) - a);
-    const double length = norm(f.out);
-    if (!(length > 0.0)) return f;
-    f.normal = f.out / length;
+    const V ab = walls.node_position(pc.nodes[1]) - a, ac = walls.node_position(pc.nodes[2]) - a;
+    const V out = cross(ab, ac);  // outward, twice the area
+    const double length2 = norm2(out);
+    if (!(length2 > 0.0)) return f;
+    const double inv2 = 1.0 / length2;  // one division per triangle: this runs every pass
+    f.normal = std::sqrt(inv2) * out;
     f.offset = dot(f.normal, a);
+    // Barycentric weight of b at x: ((x - a) x ac) . out / |out|^2 = (x - a) . (ac x out) / |out|^2.
+    f.weight[0] = inv2 * cross(ac, out);
+    f.weight[1] = inv2 * cross(out, ab);
+    f.weight_offset[0] = dot(f.weight[0], a);
+    f.weight_offset[1] = dot(f.weight[1], a);
     f.valid = true;
   } else {
     (void)walls, (void)p;
@@ -546,26 +554,44 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   const bool periodic = !pair_img_.empty();
-  auto pair_rows = [&](SlotRange rows, Halo* halo, PassStats& st) {
+  auto pair_rows = [&](SlotRange rows, SlotRange own, Halo* halo, PassStats& st) {
     auto with = [&]<bool Periodic>() {
       if (rolling) {
-        if (damping) particle_rows<true, true, Periodic>(particles, ctx.dt, rows, halo, st);
-        else particle_rows<true, false, Periodic>(particles, ctx.dt, rows, halo, st);
+        if (damping) particle_rows<true, true, Periodic>(particles, ctx.dt, rows, own, halo, st);
+        else particle_rows<true, false, Periodic>(particles, ctx.dt, rows, own, halo, st);
       } else {
-        if (damping) particle_rows<false, true, Periodic>(particles, ctx.dt, rows, halo, st);
-        else particle_rows<false, false, Periodic>(particles, ctx.dt, rows, halo, st);
+        if (damping) particle_rows<false, true, Periodic>(particles, ctx.dt, rows, own, halo, st);
+        else particle_rows<false, false, Periodic>(particles, ctx.dt, rows, own, halo, st);
       }
     };
     if (periodic) with.template operator()<true>();
     else with.template operator()<false>();
+  };
+  // The rows of `own`, a block of kFusedRows at a time: its pairs, then its wall contacts, while
+  // the block's particles are still in cache (after the whole particle pass they were not: the
+  // wall pass missed the cache on every row it touched).
+  auto all_rows = [&](SlotRange own, Halo* halo, PieceLoad<Dim>* loads, PassStats& pp, PassStats& wp) {
+    const bool walls_touch = !wall_rows_.empty();
+    const std::size_t step = walls_touch ? kFusedRows : own.last - own.first;
+    std::size_t w = static_cast<std::size_t>(
+        std::lower_bound(wall_rows_.begin(), wall_rows_.end(), own.first,
+                         [](const WallRow& r, std::size_t slot) { return r.slot < slot; }) -
+        wall_rows_.begin());
+    for (std::size_t first = own.first; first < own.last; first += step) {
+      const SlotRange rows{first, std::min(own.last, first + step)};
+      pair_rows(rows, own, halo, pp);
+      std::size_t w_end = w;
+      while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
+      if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, wp);
+      w = w_end;
+    }
   };
 
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
   if (nt <= 1) {
     PassStats pp, wp;
     if (clear) clear_forces(particles, SlotRange{0, n});
-    pair_rows(SlotRange{0, n}, nullptr, pp);
-    wall_rows(particles, walls, ctx.dt, SlotRange{0, n}, nullptr, wp);
+    all_rows(SlotRange{0, n}, nullptr, nullptr, pp, wp);
     stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
     stats_.sliding = pp.sliding + wp.sliding;
@@ -588,9 +614,17 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     const int t = thread_index(), m = team_size();
     if (t == 0) team = m;
     const SlotRange own = block(t, n, m);
-    // Other threads write my slots only through their halos: no barrier needed here.
+    // Other threads write my slots only through their halos: no barrier needed here. Walls:
+    // each thread its own rows, loads into its own buffer (thread 0: the walls').
     if (clear) clear_forces(particles, own);
-    pair_rows(own, &halo_[static_cast<std::size_t>(t)], pp[static_cast<std::size_t>(t)]);
+    PieceLoad<Dim>* loads = nullptr;
+    if (t > 0) {
+      auto& buf = thread_loads_[static_cast<std::size_t>(t)];
+      buf.assign(walls.piece_count(), PieceLoad<Dim>{});
+      loads = buf.data();
+    }
+    all_rows(own, &halo_[static_cast<std::size_t>(t)], loads, pp[static_cast<std::size_t>(t)],
+             wp[static_cast<std::size_t>(t)]);
     FLEXDEM_OMP(barrier)
     // Halo contributions to my slots, in thread order; the buffers are left zero.
     for (int u = 0; u < m; ++u) {
@@ -609,14 +643,6 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
         }
       }
     }
-    // Walls: each thread its own rows, loads into its own buffer (thread 0: the walls').
-    PieceLoad<Dim>* loads = nullptr;
-    if (t > 0) {
-      auto& buf = thread_loads_[static_cast<std::size_t>(t)];
-      buf.assign(walls.piece_count(), PieceLoad<Dim>{});
-      loads = buf.data();
-    }
-    wall_rows(particles, walls, ctx.dt, own, loads, wp[static_cast<std::size_t>(t)]);
   }
   for (int u = 1; u < team; ++u) {
     const auto& buf = thread_loads_[static_cast<std::size_t>(u)];
@@ -703,8 +729,8 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 
 template <int Dim>
 template <bool Rolling, bool Damping, bool Periodic>
-void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo,
-                                       PassStats& st) {
+void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own,
+                                       Halo* halo, PassStats& st) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
   static_assert(B % W == 0);
   const ContactParams law = settings_.particle;
@@ -723,7 +749,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   const V* shift = image_shift_.data();
   ContactHistory<Dim>* hist = pair_hist_.data();
   double* fn_out = pair_fn_.data();
-  PassStats s;
+  PassStats s = st;
   PairBatch<Dim, B> b;
 
   // The batch: pairs that stopped touching cleared; touching ones evaluated, then applied in
@@ -746,7 +772,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       for (int c = 0; c < RD; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
       F[i] += f;
       M[i] += mi;
-      if (!HF || (j >= rows.first && j < rows.last)) {
+      if (!HF || (j >= own.first && j < own.last)) {
         F[j] -= f;
         M[j] += mj;
       } else {
@@ -798,16 +824,20 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
 template <int Dim>
 void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows,
                                    PieceLoad<Dim>* loads, PassStats& st) {
+  // A row's pieces that may touch it. Built in place (a candidate built on the stack and
+  // copied in was read back in 64-byte words before its narrower stores had landed: a
+  // store-forwarding stall per candidate, a quarter of the mesh pass).
   struct Candidate {
-    std::uint32_t entry;
-    ClosestPoint<Dim> cp;
-    double distance;  // signed: < 0 for a centre behind a one-sided piece
-    V normal;         // unit, from the centre towards the piece (mesh pieces)
-    bool touching;
-    int owner;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
-    int shares;  // pieces the owned contact is split among
+    std::uint32_t entry = 0;
+    ClosestPoint<Dim> cp{};
+    double distance = 0.0;  // signed: < 0 for a centre behind a one-sided piece
+    V normal{};             // unit, from the centre towards the piece (mesh pieces)
+    bool touching = false;
+    int owner = -1;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
+    int shares = 1;   // pieces the owned contact is split among
   };
-  std::vector<Candidate> cand;
+  std::vector<Candidate> cand;  // per call: the threads run wall_rows side by side
+  cand.reserve(16);
   PassStats s = st;
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
   // among p and the pieces that merged into it).
@@ -846,11 +876,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     wall_fn_[e] = 0.0;
   };
 
-  const auto first = std::lower_bound(wall_row_list_.begin(), wall_row_list_.end(), rows.first);
-  const auto last = std::lower_bound(first, wall_row_list_.end(), rows.last);
-  for (auto it = first; it != last; ++it) {
-    const std::size_t i = *it;
-    const std::uint32_t b = wall_start_[i], e_end = wall_start_[i + 1];
+  for (auto it = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.first),
+            last = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.last);
+       it != last; ++it) {
+    const std::size_t i = it->slot;
+    const std::uint32_t b = it->first, e_end = it->last;
     const double r = P.radius[i];
     const V x = P.position[i];
     bool meshed = false;
@@ -885,10 +915,23 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       continue;
     }
     cand.clear();
+    bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
-      Candidate c{e, {}, 0.0, V{}, false, -1, 1};
       const PieceKind kind = W.piece(p).kind;
+      if constexpr (Dim == 3) {
+        // Farther from the triangle's plane than the radius (a margin above roundoff): the
+        // closest point is farther still, on either side, so the candidate cannot touch.
+        if (kind == PieceKind::Triangle) {
+          const FacePlane& f = face_[p];
+          if (f.valid && std::abs(dot(f.normal, x) - f.offset) > r * (1.0 + 1e-9)) {
+            clear(e);
+            continue;
+          }
+        }
+      }
+      Candidate& c = cand.emplace_back();
+      c.entry = e;
       if (kind == PieceKind::Plane) {
         const Plane<Dim>& pl = W.plane_of(p);
         const auto pd = plane_distance(pl, x);
@@ -901,35 +944,59 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
+        double dist = 0.0;
+        bool outside = false;  // the centre is outside a triangle's plane (3D)
+        bool done = false;
         if constexpr (Dim == 3) {
-          // Farther from the triangle's plane than the radius (a margin above roundoff): the
-          // closest point is farther still, on either side, so the candidate cannot touch.
-          const FacePlane& f = face_[p];
-          if (f.valid && std::abs(dot(f.normal, x) - f.offset) > r * (1.0 + 1e-9)) {
-            cand.push_back(c);
-            continue;
+          const FacePlane& f = face_[p];  // this pass's plane of the triangle
+          if (f.valid) {
+            // A centre above the face's interior (every weight clear of zero): the closest point
+            // is its projection, found from the plane and the weights alone.
+            const double height = dot(f.normal, x) - f.offset;  // > 0 outside
+            const double wb = dot(f.weight[0], x) - f.weight_offset[0];
+            const double wc = dot(f.weight[1], x) - f.weight_offset[1];
+            const double wa = 1.0 - wb - wc;
+            constexpr double kClear = 1e-9;
+            if (wa > kClear && wb > kClear && wc > kClear) {
+              c.cp.point = x - height * f.normal;
+              c.cp.distance2 = height * height;
+              c.cp.weights = {wa, wb, wc};
+              dist = std::abs(height);
+              outside = height > 0.0;
+              done = true;
+            }
           }
         }
-        c.cp = closest_on_piece(W, p, x);
-        c.distance = std::sqrt(c.cp.distance2);
-        c.touching = c.distance < r && c.distance > 1e-12 * r;
-        if (c.touching) c.normal = (c.cp.point - x) / c.distance;
+        if (!done) {
+          const Piece<Dim>& pc = W.piece(p);
+          if constexpr (Dim == 3)
+            c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
+                                       W.node_position(pc.nodes[2]), pc.nodes);
+          else
+            c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
+                                         pc.nodes[0], pc.nodes[1]);
+          dist = std::sqrt(c.cp.distance2);
+          if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
+        }
+        c.distance = dist;
+        c.touching = dist < r && dist > 1e-12 * r;
+        if (c.touching) c.normal = (c.cp.point - x) / dist;
         if constexpr (Dim == 3) {
           // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
           // centre pushed past the face, up to one radius, is still pushed back in, so that a
           // soft membrane under a strong force chain holds its particle instead of passing it.
-          const FacePlane& f = face_[p];  // this pass's plane of the triangle
-          if (f.valid && dot(c.cp.point - x, f.out) < 0.0) {  // the centre is outside the face's plane
-            c.normal = c.distance > 1e-12 * r ? (x - c.cp.point) / c.distance : f.normal;
-            c.distance = -c.distance;
+          const FacePlane& f = face_[p];
+          if (outside) {
+            c.normal = dist > 1e-12 * r ? (x - c.cp.point) / dist : f.normal;
+            c.distance = -dist;
             c.touching = c.distance > -r;
-          } else if (f.valid && !c.touching && c.distance <= 1e-12 * r) {  // on the face
+          } else if (f.valid && !c.touching && dist <= 1e-12 * r) {  // on the face
             c.normal = f.normal;
             c.touching = true;
           }
         }
       }
-      cand.push_back(c);
+      on_feature = on_feature || (c.touching && c.cp.feature.kind != FeatureKind::Face);
     }
     // Shared edges and vertices: a face contact on a piece that holds the
     // feature wins; otherwise the feature's contact counts once, its load split.
@@ -938,12 +1005,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       const bool on_mesh = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
       return on_mesh && piece_has_feature(pc.nodes, Dim, f);
     };
+    // (Both passes look only at touching edge and vertex candidates.)
     for (Candidate& ca : cand) {
+      if (!on_feature) break;
       if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
       for (const Candidate& co : cand)
         if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
     }
-    for (std::size_t a = 0; a < cand.size(); ++a) {
+    for (std::size_t a = 0; a < cand.size() && on_feature; ++a) {
       Candidate& ca = cand[a];
       if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
       for (std::size_t o = 0; o < a; ++o) {

@@ -163,8 +163,11 @@ class ContactSystem {
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
   void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
   void sort_slots(ParticleStore<Dim>& particles);
+  static constexpr std::size_t kFusedRows = 512;  // rows per block of the pair and wall passes (force_pass)
+  /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.
   template <bool Rolling, bool Damping, bool Periodic>
-  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, Halo* halo, PassStats& st);
+  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own, Halo* halo, PassStats& st);
+  /// The wall contacts of wall_rows_[rows.first, rows.last).
   void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
                  PassStats& st);
   /// face_ for this pass: the plane of every active triangle (3D).
@@ -195,7 +198,10 @@ class ContactSystem {
   std::vector<ContactHistory<Dim>> wall_hist_;
   std::vector<double> wall_fn_;
   std::vector<V> wall_point_;
-  std::vector<std::uint32_t> wall_row_list_;  // slots with candidates, ascending
+  struct WallRow {
+    std::uint32_t slot, first, last;  // a slot with candidates and its entries [first, last)
+  };
+  std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;
@@ -222,12 +228,15 @@ class ContactSystem {
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
   // The plane of each triangle piece in this force pass (indexed by piece; 3D): wall_rows culls
-  // the candidates farther from it than their radius and takes the one-sided test from it.
+  // the candidates farther from it than their radius, takes the one-sided test from it, and
+  // finds a centre above the face's interior from its barycentric weights without the
+  // general closest-point routine.
   struct FacePlane {
-    V out{};             // (b - a) x (c - a): outward, twice the area
-    V normal{};          // out / |out|
-    double offset = 0.0; // normal . a
-    bool valid = false;  // an active triangle of non-zero area
+    V normal{};                       // outward unit normal: (b - a) x (c - a) normalised
+    double offset = 0.0;              // normal . a
+    std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
+    std::array<double, 2> weight_offset{};
+    bool valid = false;               // an active triangle of non-zero area
   };
   std::vector<FacePlane> face_;
   static FacePlane face_plane(const Walls<Dim>& walls, PieceId p);

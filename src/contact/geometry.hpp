@@ -1,7 +1,9 @@
 #pragma once
 // Narrow-phase geometry: closest points of a sphere/disk centre on planes,
 // segments and triangles, with the feature (face, edge, vertex) that holds it.
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 #include "contact/walls.hpp"
@@ -27,14 +29,7 @@ struct ClosestPoint {
   std::array<double, 3> weights{};  // barycentric weights of the nodes (segment: 2)
 };
 
-/// Closest point of segment [a, b] to p.
-template <int Dim>
-ClosestPoint<Dim> closest_on_segment(const Vec<Dim>& p, const Vec<Dim>& a, const Vec<Dim>& b,
-                                     NodeId na, NodeId nb);
 
-/// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
-ClosestPoint<3> closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c,
-                                    std::array<NodeId, 3> n);
 
 /// Signed distance of p from a plane along its inward normal, and whether the
 /// foot of p lies within the plane's bounded shape.
@@ -43,8 +38,6 @@ struct PlaneDistance {
   double distance = 0.0;
   bool inside = true;
 };
-template <int Dim>
-PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p);
 
 /// Distance of p from the inner surface of a cylinder (> 0 inside) and the
 /// unit outward radial direction (towards the wall).
@@ -53,10 +46,115 @@ struct CylinderDistance {
   double distance = 0.0;
   Vec<Dim> outward{};
 };
-template <int Dim>
-CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p);
 
 /// The piece's closest point to p (planes: the foot of p).
+// Defined here, inline: the wall pass calls them per candidate (a result returned through
+// memory by a call was read back before its stores had landed: a store-forwarding stall).
+namespace detail {
+inline Feature edge(NodeId a, NodeId b) {
+  return Feature{FeatureKind::Edge, {std::min(a, b), std::max(a, b)}};
+}
+inline Feature vertex(NodeId a) { return Feature{FeatureKind::Vertex, {a, a}}; }
+}  // namespace detail
+
+/// Closest point of segment [a, b] to p.
+template <int Dim>
+[[gnu::always_inline]] inline ClosestPoint<Dim> closest_on_segment(const Vec<Dim>& p, const Vec<Dim>& a,
+                                                                 const Vec<Dim>& b, NodeId na, NodeId nb) {
+  ClosestPoint<Dim> out;
+  const Vec<Dim> ab = b - a;
+  const double len2 = norm2(ab);
+  const double t = len2 > 0.0 ? dot(p - a, ab) / len2 : 0.0;
+  if (t <= 0.0) {
+    out.point = a;
+    out.feature = detail::vertex(na);
+    out.weights = {1.0, 0.0, 0.0};
+  } else if (t >= 1.0) {
+    out.point = b;
+    out.feature = detail::vertex(nb);
+    out.weights = {0.0, 1.0, 0.0};
+  } else {
+    out.point = a + t * ab;
+    out.feature = Feature{FeatureKind::Face, {}};
+    out.weights = {1.0 - t, t, 0.0};
+  }
+  out.distance2 = norm2(p - out.point);
+  return out;
+}
+
+/// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
+[[gnu::always_inline]] inline ClosestPoint<3> closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b,
+                                                                 const Vec3& c, std::array<NodeId, 3> n) {
+  ClosestPoint<3> out;
+  auto finish = [&](const Vec3& q, Feature f, double wa, double wb, double wc) {
+    out.point = q;
+    out.feature = f;
+    out.weights = {wa, wb, wc};
+    out.distance2 = norm2(p - q);
+    return out;
+  };
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0.0 && d2 <= 0.0) return finish(a, detail::vertex(n[0]), 1, 0, 0);
+  const Vec3 bp = p - b;
+  const double d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0.0 && d4 <= d3) return finish(b, detail::vertex(n[1]), 0, 1, 0);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double v = d1 / (d1 - d3);
+    return finish(a + v * ab, detail::edge(n[0], n[1]), 1 - v, v, 0);
+  }
+  const Vec3 cp = p - c;
+  const double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0.0 && d5 <= d6) return finish(c, detail::vertex(n[2]), 0, 0, 1);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+    const double w = d2 / (d2 - d6);
+    return finish(a + w * ac, detail::edge(n[0], n[2]), 1 - w, 0, w);
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return finish(b + w * (c - b), detail::edge(n[1], n[2]), 0, 1 - w, w);
+  }
+  const double den = 1.0 / (va + vb + vc);
+  const double v = vb * den, w = vc * den;
+  return finish(a + v * ab + w * ac, Feature{FeatureKind::Face, {}}, 1 - v - w, v, w);
+}
+
+template <int Dim>
+PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p) {
+  PlaneDistance<Dim> out;
+  const Vec<Dim> d = p - plane.point;
+  out.distance = dot(d, plane.normal);
+  if (plane.shape == PlaneShape::Unbounded) return out;
+  const Vec<Dim> in_plane = d - out.distance * plane.normal;
+  if (plane.shape == PlaneShape::Disc) {
+    out.inside = norm2(in_plane) <= plane.half_u * plane.half_u;
+    return out;
+  }
+  const double u = dot(in_plane, plane.axis_u);
+  bool inside = std::abs(u) <= plane.half_u;
+  if constexpr (Dim == 3) {
+    const Vec3 axis_v = cross(plane.normal, plane.axis_u);
+    inside = inside && std::abs(dot(in_plane, axis_v)) <= plane.half_v;
+  }
+  out.inside = inside;
+  return out;
+}
+
+template <int Dim>
+CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p) {
+  CylinderDistance<Dim> out;
+  Vec<Dim> radial = p;
+  radial[Dim - 1] = 0.0;
+  const double rh = norm(radial);
+  out.distance = c.radius - rh;
+  if (rh > 0.0) out.outward = radial / rh;
+  else out.outward[0] = 1.0;
+  return out;
+}
+
 template <int Dim>
 ClosestPoint<Dim> closest_on_piece(const Walls<Dim>& walls, PieceId piece, const Vec<Dim>& p);
 
