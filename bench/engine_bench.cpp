@@ -1,7 +1,7 @@
 // Whole-engine throughput on dense random packings (particle-steps per second).
 //
 //   engine_bench [--dim 2|3|all] [--steps N] [--warmup N] [--threads 1,2] [--repeat R]
-//                [--cache DIR] [--laws linear,rrlinear] [--dump DIR] [--no-sort]
+//                [--cache DIR] [--laws linear,rrlinear] [--dump DIR] [--no-sort] [--interleave K]
 //   engine_bench --compare DIR_A DIR_B   (dumps of two builds: bit-identical? largest difference)
 //
 // The packings are built once (random sequential addition at 70% of the final radii in a
@@ -19,6 +19,12 @@
 // p-steps/s is by the wall clock; cpu-rate by the CPU time of the process (all threads): on
 // a shared machine the single-thread cpu-rate is the steadier measure.
 // The ratios (2 threads / 1 thread, rrlinear / linear) come from the same run.
+//
+// --interleave K: every case (law x threads) is built and warmed up side by side, then the
+// cases take turns, K rounds of N/K timed steps each (case A, B, C, A, B, C, ...). The rate is
+// that of each case's fastest round, its median round and all its rounds together; the
+// ratios are between cases of the same rounds (rounds long enough to hold a few rebuilds). On a machine whose speed drifts by tens of percent within minutes this is
+// the measure to quote: the cases see the same drift, a few seconds apart.
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -29,6 +35,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -55,6 +62,7 @@ struct Options {
   fs::path cache = "bench_packings";
   bool sort = true;  // spatial sorting (engines that have it)
   fs::path dump;  // non-empty: final positions and velocities by id, one file per case
+  int interleave = 0;  // > 0: the cases take turns, this many rounds
 };
 
 double cpu_seconds() {
@@ -132,6 +140,53 @@ Result run_case(const Options& opt, const std::vector<PackingRow<Dim>>& rows, st
   return best;
 }
 
+/// All cases side by side, taking turns in `opt.interleave` rounds (see the header).
+template <int Dim>
+void run_interleaved(const Options& opt, const std::vector<PackingRow<Dim>>& rows) {
+  const std::uint64_t steps = Dim == 3 ? opt.steps3 : opt.steps2;
+  const std::uint64_t chunk = std::max<std::uint64_t>(1, steps / static_cast<std::uint64_t>(opt.interleave));
+  struct Case {
+    std::string law;
+    int threads;
+    std::unique_ptr<Simulation<Dim>> sim;
+    std::vector<double> seconds;  // per round
+  };
+  std::vector<Case> cases;
+  for (const auto& law : opt.laws)
+    for (int t : opt.threads) {
+      Case c{law, t, std::make_unique<Simulation<Dim>>(case_settings<Dim>(law, t, opt.sort)), {}};
+      load(*c.sim, rows);
+      c.sim->run(opt.warmup);
+      cases.push_back(std::move(c));
+    }
+  for (int round = 0; round < opt.interleave; ++round)
+    for (auto& c : cases) {
+      const auto t0 = std::chrono::steady_clock::now();
+      c.sim->run(chunk);
+      c.seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+  const double n = static_cast<double>(rows.size()) * static_cast<double>(chunk);
+  auto best = [&](const Case& c) { return n / *std::min_element(c.seconds.begin(), c.seconds.end()); };
+  auto median = [&](const Case& c) {
+    std::vector<double> s = c.seconds;
+    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(s.size() / 2), s.end());
+    return n / s[s.size() / 2];
+  };
+  fmt::print("\n{}D: {} particles, {} warm-up steps, then {} rounds of {} steps per case, interleaved\n", Dim,
+             rows.size(), opt.warmup, opt.interleave, chunk);
+  auto mean = [&](const Case& c) {
+    double t = 0.0;
+    for (double s : c.seconds) t += s;
+    return n * static_cast<double>(c.seconds.size()) / t;
+  };
+  fmt::print("{:<9} {:>3} {:>12} {:>8} {:>12} {:>8} {:>12} {:>8}\n", "law", "thr", "best round", "x first",
+             "median round", "x first", "all rounds", "x first");
+  for (const auto& c : cases)
+    fmt::print("{:<9} {:>3} {:>12.4g} {:>8.3f} {:>12.4g} {:>8.3f} {:>12.4g} {:>8.3f}\n", c.law, c.threads, best(c),
+               best(c) / best(cases[0]), median(c), median(c) / median(cases[0]), mean(c), mean(c) / mean(cases[0]));
+  std::fflush(stdout);
+}
+
 /// Compares the dumps of two runs: bitwise, and the largest position / velocity difference.
 int compare(const fs::path& a, const fs::path& b) {
   auto load = [](const fs::path& f) {
@@ -168,6 +223,7 @@ int compare(const fs::path& a, const fs::path& b) {
 template <int Dim>
 void run_dim(const Options& opt) {
   const auto rows = packing<Dim>(opt.cache);
+  if (opt.interleave > 0) return run_interleaved<Dim>(opt, rows);
   const std::uint64_t steps = Dim == 3 ? opt.steps3 : opt.steps2;
   fmt::print("\n{}D: {} particles, {} warm-up + {} timed steps, best of {}\n", Dim, rows.size(), opt.warmup, steps,
              opt.repeat);
@@ -231,6 +287,8 @@ int main(int argc, char** argv) {
       opt.repeat = std::max(1, std::atoi(std::string(value()).c_str()));
     } else if (k == "--cache") {
       opt.cache = value();
+    } else if (k == "--interleave") {
+      opt.interleave = std::max(1, std::atoi(std::string(value()).c_str()));
     } else if (k == "--no-sort") {
       opt.sort = false;
     } else if (k == "--dump") {
@@ -241,7 +299,7 @@ int main(int argc, char** argv) {
     } else {
       fmt::print(stderr,
                  "usage: engine_bench [--dim 2|3|all] [--steps N] [--warmup N] [--threads 1,2] [--laws linear,rrlinear]"
-                 " [--repeat R] [--cache DIR] [--dump DIR] [--no-sort]\n"
+                 " [--repeat R] [--cache DIR] [--dump DIR] [--no-sort] [--interleave K]\n"
                  "       engine_bench --compare DIR_A DIR_B\n");
       return k == "--help" || k == "-h" ? 0 : 2;
     }

@@ -9,7 +9,12 @@ from the same consolidated specimen (`specimen.file`; without one, a first rigid
 sheared to --strain; the measure is the run's own `seconds_per_10k_steps` (summary.json), the wall
 time of the shear stage only (consolidation and the re-equilibration after the replacement are not
 in it). Cases alternate (rigid, flexible N_l = 5, 10, 15, 20, rigid, ...; 3D: rigid cylinder, WRA,
-WSA at N_l = 20); the ratio to the rigid boundary is taken between medians of the same run.
+WSA at N_l = 20). The summary gives, as ratios to the rigid boundary of the same run: the medians,
+the fastest reps, and the steady measure: the shear step in units of the run's own particle-pair
+time (`pair_seconds_per_10k_steps`: the pair rows of the force passes, timed in the same steps).
+The pairs are the same work in every case (one specimen, one law), so that ratio is what the
+boundary costs, free of the machine's drift between runs (on this VM runs of one case differed by
+up to 40%, in two clusters of speed).
 Results: bench/results/boundary-overhead-<stamp>.csv. No VTK, no plots, no checkpoints.
 """
 import argparse
@@ -69,7 +74,8 @@ def main():
     rows = []
     with open(out_csv, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["dim", "case", "rep", "seconds_per_10k_steps", "shear_steps", "particles", "load1"])
+        w.writerow(["dim", "case", "rep", "seconds_per_10k_steps", "pair_seconds_per_10k_steps", "shear_steps",
+                    "particles", "load1"])
         for dim in [int(d) for d in args.dims.split(",")]:
             config = ROOT / "configs" / f"{'biaxial' if dim == 2 else 'triaxial'}-{args.preset}.toml"
             specimen = Path(getattr(args, f"specimen_{dim}d")) if getattr(args, f"specimen_{dim}d") else None
@@ -84,18 +90,24 @@ def main():
                     s = flexdem_run(exe, config, out, dict(common, **settings, **{"specimen.file": str(specimen)}),
                                     args.threads)
                     load = os.getloadavg()[0]
-                    rows.append((dim, name, s["seconds_per_10k_steps"]))
-                    w.writerow([dim, name, rep, f"{s['seconds_per_10k_steps']:.6g}", s["shear_steps"],
+                    step, pairs = s["seconds_per_10k_steps"], s["pair_seconds_per_10k_steps"]
+                    rows.append((dim, name, step, step / pairs))
+                    w.writerow([dim, name, rep, f"{step:.6g}", f"{pairs:.6g}", s["shear_steps"],
                                 s["n_particles"], f"{load:.2f}"])
                     f.flush()
-                    print(f"  {dim}D {name:<18} rep {rep}: {s['seconds_per_10k_steps']:.4g} s / 10k steps "
-                          f"({s['shear_steps']} shear steps, load {load:.2f})", flush=True)
-    print("\nmedian seconds per 10,000 shear steps, and the ratio to the rigid boundary (same run)")
+                    print(f"  {dim}D {name:<18} rep {rep}: {step:.4g} s / 10k steps, {step / pairs:.4f} x the "
+                          f"particle pairs ({s['shear_steps']} shear steps, load {load:.2f})", flush=True)
+    print("\nseconds per 10,000 shear steps (median, fastest rep) and the step in units of the same run's\n"
+          "particle-pair time (median), each as a ratio to the rigid boundary")
     for dim in sorted({r[0] for r in rows}):
-        base = statistics.median([r[2] for r in rows if r[0] == dim and r[1] == "rigid"])
+        times = lambda name, k=2: [r[k] for r in rows if r[0] == dim and r[1] == name]
+        base_med, base_min = statistics.median(times("rigid")), min(times("rigid"))
+        base_rel = statistics.median(times("rigid", 3))
         for name, _ in cases(dim):
-            m = statistics.median([r[2] for r in rows if r[0] == dim and r[1] == name])
-            print(f"  {dim}D {name:<18} {m:8.4g} s   x {m / base:.3f}  ({100 * (m / base - 1):+.1f}%)")
+            med, low, rel = statistics.median(times(name)), min(times(name)), statistics.median(times(name, 3))
+            print(f"  {dim}D {name:<18} median {med:7.4g} s x {med / base_med:.3f}   fastest {low:7.4g} s x "
+                  f"{low / base_min:.3f}   per pair time {rel:.4f} x {rel / base_rel:.3f} "
+                  f"({100 * (rel / base_rel - 1):+.1f}%)")
     print(f"\nruns: {out_csv}")
 
 

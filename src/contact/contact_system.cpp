@@ -538,10 +538,11 @@ template <int Dim>
 void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
                                     bool clear) {
   const std::size_t rebuilds = stats_.rebuilds;
-  const double rebuild_seconds = stats_.rebuild_seconds;
+  const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
   stats_ = ContactStats{};
   stats_.rebuilds = rebuilds;
   stats_.rebuild_seconds = rebuild_seconds;
+  stats_.pair_seconds = pair_seconds;
   force_sum_stale_ = true;
   walls.clear_loads();
 
@@ -569,8 +570,9 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   };
   // The rows of `own`, a block of kFusedRows at a time: its pairs, then its wall contacts, while
   // the block's particles are still in cache (after the whole particle pass they were not: the
-  // wall pass missed the cache on every row it touched).
-  auto all_rows = [&](SlotRange own, Halo* halo, PieceLoad<Dim>* loads, PassStats& pp, PassStats& wp) {
+  // wall pass missed the cache on every row it touched). Thread 0 times its pairs: what a
+  // boundary costs is then measured against the particles' work of the same run.
+  auto all_rows = [&](SlotRange own, Halo* halo, PieceLoad<Dim>* loads, PassStats& pp, PassStats& wp, bool timed) {
     const bool walls_touch = !wall_rows_.empty();
     const std::size_t step = walls_touch ? kFusedRows : own.last - own.first;
     std::size_t w = static_cast<std::size_t>(
@@ -579,7 +581,9 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
         wall_rows_.begin());
     for (std::size_t first = own.first; first < own.last; first += step) {
       const SlotRange rows{first, std::min(own.last, first + step)};
+      const auto t0 = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
       pair_rows(rows, own, halo, pp);
+      if (timed) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       std::size_t w_end = w;
       while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
       if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, wp);
@@ -591,7 +595,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   if (nt <= 1) {
     PassStats pp, wp;
     if (clear) clear_forces(particles, SlotRange{0, n});
-    all_rows(SlotRange{0, n}, nullptr, nullptr, pp, wp);
+    all_rows(SlotRange{0, n}, nullptr, nullptr, pp, wp, true);
     stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
     stats_.sliding = pp.sliding + wp.sliding;
@@ -624,7 +628,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
       loads = buf.data();
     }
     all_rows(own, &halo_[static_cast<std::size_t>(t)], loads, pp[static_cast<std::size_t>(t)],
-             wp[static_cast<std::size_t>(t)]);
+             wp[static_cast<std::size_t>(t)], t == 0);
     FLEXDEM_OMP(barrier)
     // Halo contributions to my slots, in thread order; the buffers are left zero.
     for (int u = 0; u < m; ++u) {

@@ -61,6 +61,8 @@ struct ContactStats {
   double contact_force_sum = 0.0;      // [N] sum of |F| over touching contacts
   std::size_t rebuilds = 0;            // broad-phase rebuilds since the start
   double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting included)
+  double pair_seconds = 0.0;           // [s] wall-clock time of the particle pairs in the force passes
+                                       //     since the start (thread 0's rows when threaded)
 };
 
 template <int Dim>

@@ -11,6 +11,7 @@
 #include "boundary/flexible_mesh.hpp"
 #include "boundary/platens.hpp"
 #include "boundary/rigid_lateral.hpp"
+#include "core/parallel.hpp"
 #include "engine/simulation.hpp"
 #include "engine/stability.hpp"
 #include "io/archive.hpp"
@@ -441,6 +442,7 @@ class Runner {
   /// still waiting after kCheckpointWait steps is written anyway with a forced rebuild.
   RunEnd shear() {
     const auto start = Clock::now();
+    const double pairs_before = sim_.contacts().stats().pair_seconds;
     const std::uint64_t first = sim_.step_index();
     constexpr std::uint64_t kCheckpointWait = 20000;
     std::uint64_t due_since = 0;
@@ -498,8 +500,11 @@ class Runner {
     table2_end_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
     summary_.shear_steps = sim_.step_index() - shear_first_step_;
     shear_seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
+    shear_pair_seconds_ += sim_.contacts().stats().pair_seconds - pairs_before;
     const std::uint64_t timed = sim_.step_index() - first;
-    summary_.seconds_per_10k_steps = timed ? shear_seconds_ / static_cast<double>(summary_.shear_steps) * 1e4 : 0.0;
+    const double per_10k = timed ? 1e4 / static_cast<double>(summary_.shear_steps) : 0.0;
+    summary_.seconds_per_10k_steps = shear_seconds_ * per_10k;
+    summary_.pair_seconds_per_10k_steps = shear_pair_seconds_ * per_10k;
     summary_.sigma3_mean_shear = sigma3_rows_ ? sigma3_sum_ / static_cast<double>(sigma3_rows_) : 0.0;
     summary_.final_volumetric_strain = last.volumetric_strain;
     remove_checkpoints(dir_);  // finished: nothing to resume
@@ -546,7 +551,7 @@ class Runner {
     a.pod(h0_), a.pod(v0_), a.pod(strain_rate_);
     a.pod(consolidated_), a.pod(summary_), a.pod(table2_start_);
     a.pod(sigma3_sum_), a.pod(sigma3_rows_), a.pod(next_snapshot_), a.pod(snapshots_), a.pod(shear_first_step_);
-    a.pod(shear_seconds_);
+    a.pod(shear_seconds_), a.pod(shear_pair_seconds_);
     a.pod(servo_bad_), a.pod(peaks_), a.pod(peak_bound_);
     a.str(peaks_stage_);
     a.str(log_);
@@ -854,6 +859,8 @@ class Runner {
     const auto& pr = sim_.profile();
     for (std::size_t s = 0; s < static_cast<std::size_t>(Stage::Count); ++s)
       log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));
+    log_ += fmt::format("profile: of forces, particle pairs {:.3f} s{}\n", sim_.contacts().stats().pair_seconds,
+                        resolve_threads(sim_.settings().threads) > 1 ? " (thread 0's rows)" : "");
     JsonObject j;
     j.set("flexdem_version", FLEXDEM_VERSION)
         .set("dimension", Dim)
@@ -876,6 +883,7 @@ class Runner {
         .set("steps", summary_.steps)
         .set("shear_steps", summary_.shear_steps)
         .set("seconds_per_10k_steps", summary_.seconds_per_10k_steps)
+        .set("pair_seconds_per_10k_steps", summary_.pair_seconds_per_10k_steps)
         .set("inertial_number_max", summary_.inertial_number_max)
         .set("porosity_after_consolidation", summary_.porosity_after_consolidation)
         .set("consolidation_converged", consolidated_)
@@ -935,7 +943,7 @@ class Runner {
   std::uint64_t series_cursor_ = 0, pieces_cursor_ = 0;
   bool checkpoint_due_ = false, checkpointed_ = false;
   double replace_position_ = 0.0, replace_left_ = 0.0;  // lateral walls at replacement [m]
-  double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0;
+  double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0, shear_pair_seconds_ = 0.0;
   std::size_t sigma3_rows_ = 0;
   std::uint64_t shear_first_step_ = 0;
   std::vector<double> snapshot_times_;

@@ -96,6 +96,7 @@ struct CompressionSummary {
   std::size_t beyond_wall_max = 0;     // centre past a wall plane but still pushed back by it
   std::uint64_t steps = 0, shear_steps = 0;
   double seconds_per_10k_steps = 0.0;
+  double pair_seconds_per_10k_steps = 0.0;  // of which the particle pairs (ContactStats::pair_seconds)
   double inertial_number_max = 0.0;
   double porosity_after_consolidation = 0.0;
   double bulge = 0.0;                  // max - min outward displacement of the boundary nodes [m]
