@@ -509,23 +509,51 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
   return std::abs(omega) > 2.0 * kPi;
 }
 
+double FlexibleMesh::triangle_axis_distance2(const Walls<3>& w, std::size_t t) const {
+  const auto& tn = tri_nodes_[t];
+  double r2 = std::numeric_limits<double>::infinity();
+  for (int e = 0; e < 3; ++e) {  // squared distance of the axis from the edge's horizontal image
+    const Vec3 a = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>(e)]]));
+    const Vec3 b = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>((e + 1) % 3)]]));
+    const Vec3 ab = b - a;
+    const double l2 = dot(ab, ab);
+    const double s = l2 > 0.0 ? std::clamp(-dot(a, ab) / l2, 0.0, 1.0) : 0.0;
+    r2 = std::min(r2, norm2(a + s * ab));
+  }
+  return r2;
+}
+
 double FlexibleMesh::inner_radius(const Walls<3>& w) const {
   double r2 = std::numeric_limits<double>::infinity();
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
-  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring;
-       ++t) {
-    const auto& tn = tri_nodes_[t];
-    for (int e = 0; e < 3; ++e) {  // squared distance of the axis from the edge's horizontal image
-      const Vec3 a = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>(e)]]));
-      const Vec3 b = horizontal(w.node_position(nodes_[tn[static_cast<std::size_t>((e + 1) % 3)]]));
-      const Vec3 ab = b - a;
-      const double l2 = dot(ab, ab);
-      const double s = l2 > 0.0 ? std::clamp(-dot(a, ab) / l2, 0.0, 1.0) : 0.0;
-      r2 = std::min(r2, norm2(a + s * ab));
-    }
-  }
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t)
+    r2 = std::min(r2, triangle_axis_distance2(w, t));
   // A hair inside, so that roundoff in the test cannot admit a point on the surface.
   return std::isfinite(r2) ? std::sqrt(r2) * (1.0 - 1e-9) : 0.0;
+}
+
+void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins) const {
+  const double inf = std::numeric_limits<double>::infinity();
+  std::fill(bins.begin(), bins.end(), inf);
+  if (bins.empty() || !(z1 > z0)) return;
+  const double per_bin = static_cast<double>(bins.size()) / (z1 - z0);
+  const auto bin = [&](double z) {
+    return static_cast<std::size_t>(std::clamp(std::floor((z - z0) * per_bin), 0.0, static_cast<double>(bins.size() - 1)));
+  };
+  const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
+    const auto& tn = tri_nodes_[t];
+    double lo = inf, hi = -inf;
+    for (std::uint32_t n : tn) {
+      lo = std::min(lo, w.node_position(nodes_[n])[2]);
+      hi = std::max(hi, w.node_position(nodes_[n])[2]);
+    }
+    const double r2 = triangle_axis_distance2(w, t);
+    for (std::size_t b = bin(lo), last = bin(hi); b <= last; ++b) bins[b] = std::min(bins[b], r2);
+  }
+  // Bins no triangle reaches (none, for a mesh between the platens) take the global radius.
+  const double global = inner_radius(w);
+  for (double& r : bins) r = std::isfinite(r) ? std::sqrt(r) * (1.0 - 1e-9) : global;
 }
 
 std::vector<std::pair<double, double>> FlexibleMesh::profile(const Walls<3>& w) const {

@@ -133,6 +133,9 @@ class FlexibleMesh final : public LateralBoundary<3> {
   /// point of a triangle's horizontal image to the axis lies on an edge, the axis being inside):
   /// nothing of the lateral surface is nearer the axis, so a point nearer lies inside.
   double inner_radius(const Walls<3>& w) const override;
+  /// By height: each triangle bounds the bins its nodes' axial range overlaps (a non-uniform
+  /// mesh, WSA's, has many points inside that the global radius leaves to the exact test).
+  void inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins) const override;
   /// (mean axial coordinate, mean horizontal radius) of each active node ring, bottom to top.
   std::vector<std::pair<double, double>> profile(const Walls<3>& w) const override;
   /// Active triangles whose image in the (R theta, z) plane of the cylinder is not
@@ -188,6 +191,8 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::size_t local_node(int k, int j) const { return static_cast<std::size_t>(k * np_ + wrap(j)); }
   bool triangle_active(std::size_t t) const { return wall_ring_active(ring_of_triangle(t)); }
   void ring_stats(const Walls<3>& w, int k, double& z, double& r) const;
+  /// Squared least distance of the axis from triangle t's horizontal image (its edges).
+  double triangle_axis_distance2(const Walls<3>& w, std::size_t t) const;
   double frustum(double zd, double rd, double zu, double ru) const;
   /// Signed volume / winding sum helpers over the closed surface: f(a, b, c) per outward face.
   template <class F>
@@ -207,6 +212,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<NodeId> nodes_;                            // local node -> node id
   std::vector<PieceId> tris_;                            // local triangle -> piece id
   std::vector<std::array<std::uint32_t, 3>> tri_nodes_;  // local triangle -> local nodes
+
   std::vector<std::array<std::uint32_t, 6>> node_tris_;  // local node -> incident local triangles
   std::vector<std::uint8_t> node_tri_count_;
 

@@ -6,7 +6,9 @@
 // z in 3D); the specimen axis passes through the origin. The platens are two
 // planes owned by the lab protocol; a lateral boundary reads their position
 // and velocity (its vertices ride on them) through their piece ids.
+#include <algorithm>
 #include <cstdint>
+#include <span>
 #include <string_view>
 #include <vector>
 
@@ -59,6 +61,11 @@ class LateralBoundary : public WallController<Dim> {
   /// A horizontal distance from the axis within which every point axially strictly between the
   /// platens is inside (contains() need not be asked); 0 when the boundary gives none.
   virtual double inner_radius(const Walls<Dim>& /*w*/) const { return 0.0; }
+  /// The same by height: bins[b] is such a distance for the points with axial coordinate in
+  /// bin b of [z0, z1] (equal bins). Default: inner_radius() in every bin.
+  virtual void inner_radii(const Walls<Dim>& w, double /*z0*/, double /*z1*/, std::span<double> bins) const {
+    std::fill(bins.begin(), bins.end(), inner_radius(w));
+  }
   /// Horizontal distance of the boundary from the axis at its nodes / bins, for the
   /// bulge measure and the boundary shape plots: (axial coordinate, radius or x) pairs.
   virtual std::vector<std::pair<double, double>> profile(const Walls<Dim>& w) const = 0;

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -634,15 +635,19 @@ class Runner {
       if (slot < held.size()) held[slot] = 1;
     });
     std::size_t n = 0, beyond = 0;
-    // Centres nearer the axis than every point of the lateral boundary are inside without the
-    // exact test (the winding number over the mesh: most of the check's cost).
-    const double r_in = lateral_->inner_radius(W);
+    // Centres nearer the axis than every point of the lateral boundary at their height are
+    // inside without the exact test (the winding number over the mesh: most of the check's cost).
+    constexpr std::size_t kBins = 64;
+    std::array<double, kBins> r_in{};
+    lateral_->inner_radii(W, z0, z1, r_in);
+    const double per_bin = static_cast<double>(kBins) / (z1 - z0);
     for (std::size_t i = 0; i < p.n_local; ++i) {
       const V& x = p.position[i];
-      if (r_in > 0.0 && x[Dim - 1] > z0 && x[Dim - 1] < z1) {
+      if (x[Dim - 1] > z0 && x[Dim - 1] < z1) {
+        const double r = r_in[std::min(kBins - 1, static_cast<std::size_t>((x[Dim - 1] - z0) * per_bin))];
         double rh2 = 0.0;
         for (int d = 0; d < Dim - 1; ++d) rh2 += x[d] * x[d];
-        if (rh2 < r_in * r_in) continue;
+        if (r > 0.0 && rh2 < r * r) continue;
       }
       if (!(x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x))) continue;
       if (held[i]) {

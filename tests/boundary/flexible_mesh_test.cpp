@@ -569,6 +569,36 @@ TEST(FlexibleMesh, InnerRadiusIsTheRingChordsDistanceAndEveryPointWithinIsContai
   EXPECT_FALSE(rig.mesh.contains(rig.walls, Vec3{{1.001 * want * std::cos(mid), 1.001 * want * std::sin(mid), 0.3}}));
 }
 
+TEST(FlexibleMesh, InnerRadiiByHeightAreTighterAndEveryPointWithinIsContained) {
+  // An uneven mesh (WSA-like): node radii from 0.8 R at the bottom to 1.3 R at the top, with
+  // a random 5% on each node.
+  Rig rig(paper_spec());
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (NodeId n : rig.mesh.nodes()) {
+    Vec3 x = rig.walls.node_position(n);
+    const double f = (0.8 + 0.5 * x[2] / kH) * (0.95 + 0.1 * u(rng));
+    x[0] *= f, x[1] *= f;
+    rig.walls.set_node_position(n, x);
+  }
+  constexpr std::size_t kBins = 64;
+  std::vector<double> bins(kBins);
+  rig.mesh.inner_radii(rig.walls, 0.0, kH, bins);
+  const double global = rig.mesh.inner_radius(rig.walls);
+  double widest = 0.0;
+  for (double r : bins) {
+    EXPECT_GE(r, global);
+    widest = std::max(widest, r);
+  }
+  EXPECT_GT(widest, 1.3 * global);  // the bins let more points skip the exact test
+  for (int k = 0; k < 400; ++k) {
+    const double z = kH * (0.001 + 0.998 * u(rng));
+    const double r_in = bins[std::min(kBins - 1, static_cast<std::size_t>(z / kH * kBins))];
+    const double r = r_in * std::sqrt(u(rng)), a = 2 * kPi * u(rng);
+    EXPECT_TRUE(rig.mesh.contains(rig.walls, Vec3{{r * std::cos(a), r * std::sin(a), z}})) << "z " << z << " r " << r;
+  }
+}
+
 TEST(FlexibleMesh, ACoarseMeshTellsPointsJustInsideAFaceFromPointsJustOutside) {
   FlexibleMeshSpec s;
   s.layers = 2;
