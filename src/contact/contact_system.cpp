@@ -349,15 +349,18 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       }
   }
   for (auto& f : found) f.clear();
-  pair_hist_.assign(np, ContactHistory<Dim>{});
-  pair_fn_.assign(np, 0.0);  // with the history: the last pass's normal force (see particle_rows)
+  pair_hist_.resize(np);
+  pair_fn_.resize(np);  // with the history: the last pass's normal force (see particle_rows)
   pair_jid_.resize(np);
   pair_i_.resize(np);
   // Per row: sorted by partner id, then the history of the old row (a merge: both sorted).
+  // The rows cover every entry: each row clears its own (in parallel, not a serial assign).
   FLEXDEM_OMP(parallel for schedule(static) num_threads(nt) if (nt > 1))
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) continue;
+    std::fill(pair_hist_.begin() + b, pair_hist_.begin() + e_end, ContactHistory<Dim>{});
+    std::fill(pair_fn_.begin() + b, pair_fn_.begin() + e_end, 0.0);
     for (std::uint32_t a = b + 1; a < e_end; ++a) {
       const std::uint32_t v = pair_j_[a];
       const std::uint8_t img = periodic ? pair_img_[a] : 0;
@@ -395,45 +398,57 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
-  // Particle-wall candidates within r + skin of an active piece.
+  // Particle-wall candidates within r + skin of an active piece: planes and cylinders split by
+  // particles, mesh pieces by piece, each thread into its own list (each row is sorted by piece
+  // below, so the lists do not depend on the thread count).
+  if (near_by_thread_.size() < static_cast<std::size_t>(nt)) near_by_thread_.resize(static_cast<std::size_t>(nt));
+  FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
+  {
+    const int t = thread_index(), m = team_size();
+    auto& mine = near_by_thread_[static_cast<std::size_t>(t)];
+    mine.clear();
+    const SlotRange own = block(t, n, m);
+    for (PieceId p = 0; p < walls.piece_count(); ++p) {
+      const Piece<Dim>& pc = walls.piece(p);
+      if (!pc.active) continue;
+      if (pc.kind == PieceKind::Plane) {
+        const Plane<Dim>& pl = walls.plane_of(p);
+        for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
+          if (plane_distance(pl, particles.position[i]).distance < particles.radius[i] + skin) mine.push_back({i, p});
+        continue;
+      }
+      if (pc.kind == PieceKind::Cylinder) {
+        const Cylinder& cyl = walls.cylinder_of(p);
+        for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
+          if (cylinder_distance(cyl, particles.position[i]).distance < particles.radius[i] + skin)
+            mine.push_back({i, p});
+        continue;
+      }
+      if (static_cast<int>(p % static_cast<PieceId>(m)) != t) continue;
+      V lo = walls.node_position(pc.nodes[0]), hi = lo;
+      for (int k = 1; k < Dim; ++k)
+        for (int d = 0; d < Dim; ++d) {
+          lo[d] = std::min(lo[d], walls.node_position(pc.nodes[k])[d]);
+          hi[d] = std::max(hi[d], walls.node_position(pc.nodes[k])[d]);
+        }
+      const double reach = rmax + skin;
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] -= reach;
+        hi[d] += reach;
+      }
+      // A triangle's plane first: a centre farther from it than r + skin (with a margin above
+      // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
+      const FacePlane f = face_plane(walls, p);
+      grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
+        const double r = particles.radius[i] + skin;
+        if (f.valid && std::abs(dot(f.normal, particles.position[i]) - f.offset) > r * (1.0 + 1e-9)) return;
+        if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) mine.push_back({i, p});
+      });
+    }
+  }
   auto& near = near_;
   near.clear();
-  for (PieceId p = 0; p < walls.piece_count(); ++p) {
-    const Piece<Dim>& pc = walls.piece(p);
-    if (!pc.active) continue;
-    if (pc.kind == PieceKind::Plane) {
-      const Plane<Dim>& pl = walls.plane_of(p);
-      for (std::uint32_t i = 0; i < n; ++i) {
-        if (plane_distance(pl, particles.position[i]).distance < particles.radius[i] + skin) near.push_back({i, p});
-      }
-      continue;
-    }
-    if (pc.kind == PieceKind::Cylinder) {
-      const Cylinder& cyl = walls.cylinder_of(p);
-      for (std::uint32_t i = 0; i < n; ++i)
-        if (cylinder_distance(cyl, particles.position[i]).distance < particles.radius[i] + skin) near.push_back({i, p});
-      continue;
-    }
-    V lo = walls.node_position(pc.nodes[0]), hi = lo;
-    for (int k = 1; k < Dim; ++k)
-      for (int d = 0; d < Dim; ++d) {
-        lo[d] = std::min(lo[d], walls.node_position(pc.nodes[k])[d]);
-        hi[d] = std::max(hi[d], walls.node_position(pc.nodes[k])[d]);
-      }
-    const double reach = rmax + skin;
-    for (int d = 0; d < Dim; ++d) {
-      lo[d] -= reach;
-      hi[d] += reach;
-    }
-    // A triangle's plane first: a centre farther from it than r + skin (with a margin above
-    // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
-    const FacePlane f = face_plane(walls, p);
-    grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
-      const double r = particles.radius[i] + skin;
-      if (f.valid && std::abs(dot(f.normal, particles.position[i]) - f.offset) > r * (1.0 + 1e-9)) return;
-      if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) near.push_back({i, p});
-    });
-  }
+  for (const auto& mine : near_by_thread_) near.insert(near.end(), mine.begin(), mine.end());
   reserve_for(wall_piece_, near.size());
   reserve_for(wall_hist_, near.size());
   reserve_for(wall_fn_, near.size());

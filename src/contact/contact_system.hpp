@@ -227,6 +227,7 @@ class ContactSystem {
   };
   std::vector<std::vector<Found>> found_;                    // per thread
   std::vector<std::pair<std::uint32_t, PieceId>> near_;      // particle-wall candidates
+  std::vector<std::vector<std::pair<std::uint32_t, PieceId>>> near_by_thread_;  // their parts, per thread
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
   // The plane of each triangle piece in this force pass (indexed by piece; 3D): wall_rows culls
