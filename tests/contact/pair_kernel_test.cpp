@@ -7,6 +7,7 @@
 
 #include "contact/contact_law.hpp"
 #include "contact/pair_kernel.hpp"
+#include "engine/simulation.hpp"
 
 namespace flexdem {
 namespace {
@@ -157,6 +158,55 @@ TEST(PairKernel, MatchesTheScalarLawBitForBitLinear3D) { kernel_matches_scalar_l
 TEST(PairKernel, MatchesTheScalarLawBitForBitRolling2D) { kernel_matches_scalar_law<2, true, false>(); }
 TEST(PairKernel, MatchesTheScalarLawBitForBitRolling3D) { kernel_matches_scalar_law<3, true, false>(); }
 TEST(PairKernel, MatchesTheScalarLawBitForBitDamped3D) { kernel_matches_scalar_law<3, true, true>(); }
+
+/// The whole pass (filter, batches, kernel, scatter) on a lattice of overlapping particles at
+/// rest: every touching pair found once, each particle's force the brute-force sum of
+/// kn * overlap along the centre line. Many batches fill to the brim (the vector filter
+/// stores eight candidates at a time and must flush before a batch overflows).
+template <int Dim>
+void pass_matches_brute_force() {
+  SimulationSettings<Dim> s;
+  s.contact.particle = ContactParams{.kn = 1e6, .ks = 8e5, .friction = 0.3};
+  s.contact.wall = {s.contact.particle};
+  Simulation<Dim> sim(s);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const int side = Dim == 2 ? 40 : 12;
+  std::vector<Vec<Dim>> x;
+  std::vector<double> r;
+  for (int k = 0; k < (Dim == 2 ? side * side : side * side * side); ++k) {
+    Vec<Dim> p;
+    int q = k;
+    for (int c = 0; c < Dim; ++c, q /= side) p[c] = 1.0 * (q % side) + 0.05 * u(rng);
+    x.push_back(p);
+    r.push_back(0.74 + 0.05 * u(rng));  // the face-diagonal neighbours touch too
+    sim.particles().add(static_cast<ParticleId>(k), p, r.back(), 1000.0);
+  }
+  sim.initialize();
+  sim.contacts().update(sim.particles(), sim.walls());
+  sim.contacts().compute_fresh_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+  std::vector<Vec<Dim>> want(x.size());
+  std::size_t touching = 0;
+  for (std::size_t a = 0; a < x.size(); ++a)
+    for (std::size_t b = a + 1; b < x.size(); ++b) {
+      const Vec<Dim> d = x[b] - x[a];
+      const double dist = std::sqrt(norm2(d)), overlap = r[a] + r[b] - dist;
+      if (!(overlap > 0.0)) continue;
+      ++touching;
+      const Vec<Dim> f = (s.contact.particle.kn * overlap / dist) * d;  // on b, away from a
+      want[b] += f;
+      want[a] -= f;
+    }
+  ASSERT_GT(touching, 3 * x.size());  // dense: the batches fill many times over
+  EXPECT_EQ(sim.contacts().stats().particle_contacts, touching);
+  const auto& P = sim.particles();
+  for (std::size_t k = 0; k < P.size(); ++k) {
+    const Vec<Dim>& w = want[P.id[k]];
+    ASSERT_LT(norm(P.force[k] - w), 1e-9 * (1.0 + norm(w))) << "particle " << P.id[k];
+  }
+}
+TEST(ParticlePass, MatchesABruteForceSum2D) { pass_matches_brute_force<2>(); }
+TEST(ParticlePass, MatchesABruteForceSum3D) { pass_matches_brute_force<3>(); }
 
 }  // namespace
 }  // namespace flexdem
