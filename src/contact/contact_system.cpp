@@ -815,61 +815,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   // normal force stored with it is: the rebuild carries both.)
   int count = 0, gone = 0;
   const std::uint32_t e_end = pair_start_[rows.last];
-  std::uint32_t e = pair_start_[rows.first];
-#if defined(__AVX512F__) && defined(__AVX512VL__) && !defined(FLEXDEM_SIMD_256)
-  // Eight candidates at a time: centres and radii gathered, the scalar loop's comparisons on
-  // the scalar loop's sums (dot() adds component by component), and the touching and gone
-  // entries compress-stored in pair order. The batches fill in the same order, so the forces
-  // are the scalar filter's bit for bit.
-  {
-    const double* xd = reinterpret_cast<const double*>(x);
-    const double* sd = reinterpret_cast<const double*>(shift);
-    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), dim = _mm256_set1_epi32(Dim);
-    const __m512d zero = _mm512_setzero_pd();
-    // (_mm512_i32gather_pd passes GCC 12 an undefined pass-through operand, flagged as uninitialised.)
-    const auto gather = [&](__m256i at, const double* base) {
-      return _mm512_mask_i32gather_pd(zero, static_cast<__mmask8>(0xff), at, base, 8);
-    };
-    for (; e + 8 <= e_end; e += 8) {
-      const __m256i vi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pi + e));
-      const __m256i vj = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(pj + e));
-      const __m256i xi_at = _mm256_mullo_epi32(vi, dim), xj_at = _mm256_mullo_epi32(vj, dim);
-      __m256i shift_at = _mm256_setzero_si256();
-      if constexpr (Periodic)
-        shift_at = _mm256_mullo_epi32(
-            _mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(img + e))), dim);
-      __m512d dist2 = zero;
-      for (int c = 0; c < Dim; ++c) {
-        const __m256i k = _mm256_set1_epi32(c);
-        __m512d xj = gather(_mm256_add_epi32(xj_at, k), xd);
-        if constexpr (Periodic) xj = _mm512_add_pd(xj, gather(_mm256_add_epi32(shift_at, k), sd));
-        const __m512d d = _mm512_sub_pd(xj, gather(_mm256_add_epi32(xi_at, k), xd));
-        dist2 = _mm512_add_pd(dist2, _mm512_mul_pd(d, d));
-      }
-      const __m512d rsum = _mm512_add_pd(gather(vi, rad), gather(vj, rad));
-      const __mmask8 touching = _mm512_cmp_pd_mask(dist2, _mm512_mul_pd(rsum, rsum), _CMP_NGE_UQ) &
-                                _mm512_cmp_pd_mask(dist2, zero, _CMP_NEQ_UQ);
-      const __mmask8 was = _mm512_cmp_pd_mask(_mm512_loadu_pd(fn_out + e), zero, _CMP_NEQ_UQ);
-      const __mmask8 ended = static_cast<__mmask8>(~touching & was);
-      const __m256i entries = _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(e)), lane);
-      _mm256_mask_compressstoreu_epi32(b.e + count, touching, entries);
-      _mm256_mask_compressstoreu_epi32(b.gone + gone, ended, entries);
-      count += __builtin_popcount(touching);
-      gone += __builtin_popcount(ended);
-      for (std::uint32_t q = e; q < e + 8; ++q) {
-        __builtin_prefetch(&v[pj[q]]);
-        __builtin_prefetch(&w[pj[q]]);
-      }
-      __builtin_prefetch(&hist[e + 8]);
-      __builtin_prefetch(&hist[e + 12]);
-      if (count > B - 8 || gone > B - 8) {  // room for the next eight (and the scalar loop's one)
-        flush(count, gone);
-        count = gone = 0;
-      }
-    }
-  }
-#endif
-  for (; e < e_end; ++e) {
+  for (std::uint32_t e = pair_start_[rows.first]; e < e_end; ++e) {
     const std::uint32_t i = pi[e], j = pj[e];
     V xj = x[j];
     if constexpr (Periodic) xj += shift[img[e]];
