@@ -541,6 +541,7 @@ void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::spa
     return static_cast<std::size_t>(std::clamp(std::floor((z - z0) * per_bin), 0.0, static_cast<double>(bins.size() - 1)));
   };
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
+  double global2 = inf;
   for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
     const auto& tn = tri_nodes_[t];
     double lo = inf, hi = -inf;
@@ -549,11 +550,15 @@ void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::spa
       hi = std::max(hi, w.node_position(nodes_[n])[2]);
     }
     const double r2 = triangle_axis_distance2(w, t);
+    global2 = std::min(global2, r2);
     for (std::size_t b = bin(lo), last = bin(hi); b <= last; ++b) bins[b] = std::min(bins[b], r2);
   }
-  // Bins no triangle reaches (none, for a mesh between the platens) take the global radius.
-  const double global = inner_radius(w);
-  for (double& r : bins) r = std::isfinite(r) ? std::sqrt(r) * (1.0 - 1e-9) : global;
+  // Bins no triangle reaches (none, for a mesh between the platens) take the global radius,
+  // inner_radius(); a hair inside, as there.
+  for (double& r : bins) {
+    const double r2 = std::isfinite(r) ? r : global2;
+    r = std::isfinite(r2) ? std::sqrt(r2) * (1.0 - 1e-9) : 0.0;
+  }
 }
 
 std::vector<std::pair<double, double>> FlexibleMesh::profile(const Walls<3>& w) const {

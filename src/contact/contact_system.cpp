@@ -441,7 +441,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       const FacePlane f = face_plane(walls, p);
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
         const double r = particles.radius[i] + skin;
-        if (f.valid && std::abs(dot(f.normal, particles.position[i]) - f.offset) > r * (1.0 + 1e-9)) return;
+        if (f.beyond(f.height(particles.position[i]), r)) return;
         if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) mine.push_back({i, p});
       });
     }
@@ -938,12 +938,12 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       const PieceKind kind = W.piece(p).kind;
+      double height = 0.0;  // of the centre above a triangle's plane (3D), > 0 outside
       if constexpr (Dim == 3) {
-        // Farther from the triangle's plane than the radius (a margin above roundoff): the
-        // closest point is farther still, on either side, so the candidate cannot touch.
         if (kind == PieceKind::Triangle) {
           const FacePlane& f = face_[p];
-          if (f.valid && std::abs(dot(f.normal, x) - f.offset) > r * (1.0 + 1e-9)) {
+          height = f.height(x);
+          if (f.beyond(height, r)) {
             clear(e);
             continue;
           }
@@ -971,7 +971,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           if (f.valid) {
             // A centre above the face's interior (every weight clear of zero): the closest point
             // is its projection, found from the plane and the weights alone.
-            const double height = dot(f.normal, x) - f.offset;  // > 0 outside
             const double wb = dot(f.weight[0], x) - f.weight_offset[0];
             const double wc = dot(f.weight[1], x) - f.weight_offset[1];
             const double wa = 1.0 - wb - wc;
@@ -1025,21 +1024,22 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       return on_mesh && piece_has_feature(pc.nodes, Dim, f);
     };
     // (Both passes look only at touching edge and vertex candidates.)
-    for (Candidate& ca : cand) {
-      if (!on_feature) break;
-      if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
-      for (const Candidate& co : cand)
-        if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
-    }
-    for (std::size_t a = 0; a < cand.size() && on_feature; ++a) {
-      Candidate& ca = cand[a];
-      if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
-      for (std::size_t o = 0; o < a; ++o) {
-        Candidate& co = cand[o];
-        if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
-          ca.owner = static_cast<int>(o);
-          ++co.shares;
-          break;
+    if (on_feature) {
+      for (Candidate& ca : cand) {
+        if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
+        for (const Candidate& co : cand)
+          if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
+      }
+      for (std::size_t a = 0; a < cand.size(); ++a) {
+        Candidate& ca = cand[a];
+        if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
+        for (std::size_t o = 0; o < a; ++o) {
+          Candidate& co = cand[o];
+          if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
+            ca.owner = static_cast<int>(o);
+            ++co.shares;
+            break;
+          }
         }
       }
     }

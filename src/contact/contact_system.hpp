@@ -240,6 +240,12 @@ class ContactSystem {
     std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
     std::array<double, 2> weight_offset{};
     bool valid = false;               // an active triangle of non-zero area
+
+    /// Signed distance of x from the plane (> 0 outside).
+    double height(const V& x) const { return dot(normal, x) - offset; }
+    /// A sphere of radius r at height h cannot touch the triangle: farther from its plane than
+    /// r (a margin above roundoff), so farther still from the triangle, on either side.
+    bool beyond(double h, double r) const { return valid && std::abs(h) > r * (1.0 + 1e-9); }
   };
   std::vector<FacePlane> face_;
   static FacePlane face_plane(const Walls<Dim>& walls, PieceId p);
