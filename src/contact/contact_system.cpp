@@ -49,10 +49,11 @@ typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<
   Saved s;
   for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
     for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      if (is_zero(pair_hist_[e])) continue;
+      const ContactHistory<Dim> h = pair_history(e);
+      if (is_zero(h)) continue;
       s.pair_a.push_back(p.id[i]);
       s.pair_b.push_back(p.id[pair_j_[e]]);
-      s.pair_hist.push_back(pair_hist_[e]);
+      s.pair_hist.push_back(h);
     }
   for (std::size_t i = 0; i + 1 < wall_start_.size(); ++i)
     for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e) {
@@ -65,14 +66,14 @@ typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<
 }
 
 template <int Dim>
-const ContactHistory<Dim>* ContactSystem<Dim>::find_history(const ParticleStore<Dim>& p, ParticleId a,
-                                                            ParticleId b) const {
+std::optional<ContactHistory<Dim>> ContactSystem<Dim>::find_history(const ParticleStore<Dim>& p, ParticleId a,
+                                                                    ParticleId b) const {
   for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
     for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
       const ParticleId x = p.id[i], y = p.id[pair_j_[e]];
-      if ((x == a && y == b) || (x == b && y == a)) return &pair_hist_[e];
+      if ((x == a && y == b) || (x == b && y == a)) return pair_history(e);
     }
-  return nullptr;
+  return std::nullopt;
 }
 
 template <int Dim>
@@ -82,7 +83,7 @@ const ContactStats& ContactSystem<Dim>::stats() const {
     // plane. In list order, whatever the thread count.
     double sum = 0.0;
     for (std::size_t e = 0; e < pair_fn_.size(); ++e)
-      if (pair_fn_[e] > 0.0) sum += std::sqrt(pair_fn_[e] * pair_fn_[e] + norm2(pair_hist_[e].shear_force));
+      if (pair_fn_[e] > 0.0) sum += std::sqrt(pair_fn_[e] * pair_fn_[e] + norm2(pair_shear_[e]));
     for (std::size_t e = 0; e < wall_fn_.size(); ++e)
       if (wall_fn_[e] > 0.0) sum += std::sqrt(wall_fn_[e] * wall_fn_[e] + norm2(wall_hist_[e].shear_force));
     stats_.contact_force_sum = sum;
@@ -104,7 +105,7 @@ std::array<double, Dim * Dim> ContactSystem<Dim>::particle_virial(const Particle
       const double dist = norm(d);
       if (dist == 0.0) continue;
       // The force on i: the stored shear force (in the contact plane) minus the normal force along n.
-      const V f = pair_hist_[e].shear_force - (pair_fn_[e] / dist) * d;
+      const V f = pair_shear_[e] - (pair_fn_[e] / dist) * d;
       for (int a = 0; a < Dim; ++a)
         for (int b = 0; b < Dim; ++b) w[static_cast<std::size_t>(a * Dim + b)] -= f[a] * d[b];
     }
@@ -239,7 +240,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   Lists& old = previous_;
   old.pair_start.swap(pair_start_);
   old.pair_jid.swap(pair_jid_);
-  old.pair_hist.swap(pair_hist_);
+  old.pair_shear.swap(pair_shear_);
+  old.pair_roll.swap(pair_roll_);
   old.pair_fn.swap(pair_fn_);
   old.wall_start.swap(wall_start_);
   old.wall_piece.swap(wall_piece_);
@@ -247,7 +249,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   old.row_id.swap(row_id_);
   const auto& old_pair_start = old.pair_start;
   const auto& old_pair_jid = old.pair_jid;
-  const auto& old_pair_hist = old.pair_hist;
+  const auto& old_pair_shear = old.pair_shear;
+  const auto& old_pair_roll = old.pair_roll;
   const auto& old_pair_fn = old.pair_fn;
   const auto& old_wall_start = old.wall_start;
   const auto& old_wall_piece = old.wall_piece;
@@ -335,7 +338,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   reserve_for(pair_j_, np);
   reserve_for(pair_i_, np);
   reserve_for(pair_jid_, np);
-  reserve_for(pair_hist_, np);
+  reserve_for(pair_shear_, np);
+  reserve_for(pair_roll_, np);
   reserve_for(pair_fn_, np);
   if (periodic) reserve_for(pair_img_, np);
   pair_j_.resize(np);
@@ -349,7 +353,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       }
   }
   for (auto& f : found) f.clear();
-  pair_hist_.resize(np);
+  pair_shear_.resize(np);
+  pair_roll_.resize(np);
   pair_fn_.resize(np);  // with the history: the last pass's normal force (see particle_rows)
   pair_jid_.resize(np);
   pair_i_.resize(np);
@@ -359,7 +364,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) continue;
-    std::fill(pair_hist_.begin() + b, pair_hist_.begin() + e_end, ContactHistory<Dim>{});
+    std::fill(pair_shear_.begin() + b, pair_shear_.begin() + e_end, V{});
+    std::fill(pair_roll_.begin() + b, pair_roll_.begin() + e_end, R{});
     std::fill(pair_fn_.begin() + b, pair_fn_.begin() + e_end, 0.0);
     for (std::uint32_t a = b + 1; a < e_end; ++a) {
       const std::uint32_t v = pair_j_[a];
@@ -380,7 +386,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     if (from_restored) {
       for (std::uint32_t e = b; e < e_end; ++e)
         if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) {
-          pair_hist_[e] = *h;
+          pair_shear_[e] = h->shear_force;
+          pair_roll_[e] = h->rolling_moment;
           pair_fn_[e] = 1e-300;  // touching at the checkpoint
         }
       continue;
@@ -392,7 +399,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
       while (q < q_end && old_pair_jid[q] < pair_jid_[e]) ++q;
       if (q < q_end && old_pair_jid[q] == pair_jid_[e]) {
-        pair_hist_[e] = old_pair_hist[q];
+        pair_shear_[e] = old_pair_shear[q];
+        pair_roll_[e] = old_pair_roll[q];
         pair_fn_[e] = old_pair_fn[q++];
       }
     }
@@ -700,7 +708,7 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 [[gnu::always_inline]] inline void evaluate_lanes(PairBatch<Dim, B>& b, int k, const ParticleStore<Dim>& P,
                                                   const std::uint32_t* pi, const std::uint32_t* pj,
                                                   const std::uint8_t* img, const Vec<Dim>* shift,
-                                                  const ContactHistory<Dim>* hist, const ContactParams& law,
+                                                  const Vec<Dim>* shear, const Rot<Dim>* roll, const ContactParams& law,
                                                   double dt) {
   constexpr int RD = kRotDim<Dim>;
   kernel::Pair<T, Dim> q;
@@ -717,12 +725,12 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
       q.xj.c[c] = gather([&](int m) { return P.position[b.j[m]][c]; });
     q.vi.c[c] = gather([&](int m) { return P.velocity[b.i[m]][c]; });
     q.vj.c[c] = gather([&](int m) { return P.velocity[b.j[m]][c]; });
-    q.shear.c[c] = gather([&](int m) { return hist[b.e[m]].shear_force[c]; });
+    q.shear.c[c] = gather([&](int m) { return shear[b.e[m]][c]; });
   }
   for (int c = 0; c < RD; ++c) {
     q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
     q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
-    if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return hist[b.e[m]].rolling_moment[c]; });
+    if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return roll[b.e[m]][c]; });
   }
   q.Ri = gather([&](int m) { return P.radius[b.i[m]]; });
   q.Rj = gather([&](int m) { return P.radius[b.j[m]]; });
@@ -766,7 +774,8 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   const std::uint32_t* pj = pair_j_.data();
   const std::uint8_t* img = pair_img_.data();
   const V* shift = image_shift_.data();
-  ContactHistory<Dim>* hist = pair_hist_.data();
+  V* shear = pair_shear_.data();
+  R* roll = pair_roll_.data();
   double* fn_out = pair_fn_.data();
   PassStats s = st;
   PairBatch<Dim, B> b;
@@ -775,14 +784,15 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   // pair order (forces, moments, history, statistics): every sum in the scalar pass's order.
   auto flush = [&](int count, int gone) {
     for (int k = 0; k < gone; ++k) {
-      hist[b.gone[k]] = ContactHistory<Dim>{};
+      shear[b.gone[k]] = V{};
+      roll[b.gone[k]] = R{};
       fn_out[b.gone[k]] = 0.0;
     }
     int k = 0;
     for (; k + W <= count; k += W)
-      evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, hist, law, dt);
+      evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
     for (; k < count; ++k)
-      evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, hist, law, dt);
+      evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
     for (k = 0; k < count; ++k) {
       const std::uint32_t i = b.i[k], j = b.j[k], e = b.e[k];
       V f;
@@ -799,10 +809,9 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         HM[j] += mj;
         touched[j / Halo::kChunk] = 1;
       }
-      ContactHistory<Dim>& h = hist[e];
-      for (int c = 0; c < Dim; ++c) h.shear_force[c] = b.shear[c][k];
+      for (int c = 0; c < Dim; ++c) shear[e][c] = b.shear[c][k];
       if constexpr (Rolling)
-        for (int c = 0; c < RD; ++c) h.rolling_moment[c] = b.rolling[c][k];
+        for (int c = 0; c < RD; ++c) roll[e][c] = b.rolling[c][k];
       const double fn = b.normal_force[k];
       fn_out[e] = fn > 0.0 ? fn : 1e-300;
       ++s.contacts;
@@ -826,7 +835,8 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     // What the kernel gathers next: in cache by the time the batch is evaluated.
     __builtin_prefetch(&v[j]);
     __builtin_prefetch(&w[j]);
-    __builtin_prefetch(&hist[e + 8]);
+    __builtin_prefetch(&shear[e + 8]);
+    if constexpr (Rolling) __builtin_prefetch(&roll[e + 8]);
     b.e[count] = e;
     b.gone[gone] = e;
     count += touching ? 1 : 0;

@@ -18,6 +18,7 @@
 // (pair_kernel.hpp), every lane bit-identical to the scalar law.
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "contact/cell_grid.hpp"
@@ -118,7 +119,7 @@ class ContactSystem {
   void for_each_particle_contact(const ParticleStore<Dim>& p, F&& f) const {
     for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
       for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e)
-        if (pair_fn_[e] > 0.0) f(i, pair_j_[e], pair_fn_[e], pair_hist_[e]);
+        if (pair_fn_[e] > 0.0) f(i, pair_j_[e], pair_fn_[e], pair_history(e));
     (void)p;
   }
   /// Visits every touching particle-wall contact: f(slot, piece, contact_point, normal_force).
@@ -128,8 +129,8 @@ class ContactSystem {
       for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e)
         if (wall_fn_[e] > 0.0) f(i, wall_piece_[e], wall_point_[e], wall_fn_[e]);
   }
-  /// Contact history of the particle pair with these ids, or nullptr when not listed.
-  const ContactHistory<Dim>* find_history(const ParticleStore<Dim>& p, ParticleId a, ParticleId b) const;
+  /// Contact history of the particle pair with these ids, or nothing when not listed.
+  std::optional<ContactHistory<Dim>> find_history(const ParticleStore<Dim>& p, ParticleId a, ParticleId b) const;
 
   /// Stored state for checkpoints: the lists with their history.
   struct Saved {
@@ -162,6 +163,7 @@ class ContactSystem {
     std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass
   };
 
+  ContactHistory<Dim> pair_history(std::size_t e) const { return {pair_shear_[e], pair_roll_[e]}; }
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
   void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
   void sort_slots(ParticleStore<Dim>& particles);
@@ -185,7 +187,10 @@ class ContactSystem {
   // Particle pairs, CSR by the slot of the owner (the lower id of the two), rows by partner id.
   std::vector<std::uint32_t> pair_start_;
   std::vector<std::uint32_t> pair_j_;
-  std::vector<ContactHistory<Dim>> pair_hist_;
+  // The history of each pair in two arrays: a pass of a law without rolling resistance reads
+  // and writes only the shear forces (half the history's bytes).
+  std::vector<V> pair_shear_;
+  std::vector<R> pair_roll_;
   std::vector<double> pair_fn_;             // normal force of the last pass, 0: not touching
                                             // (non-zero wherever the history is)
   std::vector<ParticleId> pair_jid_;        // partner identities, for the history transfer
@@ -217,7 +222,9 @@ class ContactSystem {
     std::vector<std::uint32_t> pair_start, wall_start;
     std::vector<ParticleId> pair_jid, row_id;
     std::vector<PieceId> wall_piece;
-    std::vector<ContactHistory<Dim>> pair_hist, wall_hist;
+    std::vector<V> pair_shear;
+    std::vector<R> pair_roll;
+    std::vector<ContactHistory<Dim>> wall_hist;
     std::vector<double> pair_fn;
   };
   Lists previous_;

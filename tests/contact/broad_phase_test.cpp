@@ -78,16 +78,16 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
   p.velocity[1][1] = 0.01;  // fixed particles still carry velocity into the contact law
   sim.initialize();
   sim.run(5);
-  const auto* h = sim.contacts().find_history(p, 10, 3);
-  ASSERT_NE(h, nullptr);
+  const auto h = sim.contacts().find_history(p, 10, 3);
+  ASSERT_TRUE(h.has_value());
   const Vec2 before = h->shear_force;
   ASSERT_GT(norm(before), 0.0);
   p.swap_slots(0, 2);  // particle 10 now lives in slot 2
   ASSERT_EQ(p.id[2], 10u);
   sim.contacts().request_rebuild();
   sim.contacts().update(p, sim.walls());
-  const auto* after = sim.contacts().find_history(p, 10, 3);
-  ASSERT_NE(after, nullptr);
+  const auto after = sim.contacts().find_history(p, 10, 3);
+  ASSERT_TRUE(after.has_value());
   EXPECT_EQ(after->shear_force, before);
 }
 

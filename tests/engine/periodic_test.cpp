@@ -66,7 +66,7 @@ PairRun drive_pair(bool periodic, double x0) {
     if (p.position[0][0] + p.position[1][0] < before - 1.0) ++r.wrapped;
   }
   sim.step();  // the last pass's forces
-  const ContactHistory<Dim>* h = sim.contacts().find_history(p, 0, 1);
+  const auto h = sim.contacts().find_history(p, 0, 1);
   if (h) r.shear_force = norm(h->shear_force);
   sim.contacts().for_each_particle_contact(p, [&](std::size_t, std::size_t, double fn, const auto&) { r.normal_force = fn; });
   return r;
