@@ -759,6 +759,7 @@ template <bool Rolling, bool Damping, bool Periodic>
 void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own,
                                        Halo* halo, PassStats& st) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
+  constexpr std::uint32_t kLookahead = 32;
   static_assert(B % W == 0);
   const ContactParams law = settings_.particle;
   const V* x = P.position.data();
@@ -788,6 +789,15 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       roll[b.gone[k]] = R{};
       fn_out[b.gone[k]] = 0.0;
     }
+    // 3D: the partners' force and moment lines, read and written after the kernel, fetched
+    // while it runs (at 221k spheres and more they came from memory: 14-25% of the pass;
+    // in 2D at 13k disks, all in cache, the loop cost 2%).
+    if constexpr (Dim == 3)
+      for (int k = 0; k < count; ++k) {
+        const std::uint32_t j = pj[b.e[k]];
+        __builtin_prefetch(&F[j], 1);
+        __builtin_prefetch(&M[j], 1);
+      }
     int k = 0;
     for (; k + W <= count; k += W)
       evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
@@ -835,6 +845,12 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     // What the kernel gathers next: in cache by the time the batch is evaluated.
     __builtin_prefetch(&v[j]);
     __builtin_prefetch(&w[j]);
+    // And what this filter reads kLookahead entries on: the partners' addresses are known
+    // from the list, which the hardware prefetcher cannot follow (measured 2% at 27,600
+    // spheres, 11% at 221k).
+    const std::uint32_t ahead = pj[std::min(e + kLookahead, e_end - 1)];
+    __builtin_prefetch(&x[ahead]);
+    __builtin_prefetch(&rad[ahead]);
     __builtin_prefetch(&shear[e + 8]);
     if constexpr (Rolling) __builtin_prefetch(&roll[e + 8]);
     b.e[count] = e;
