@@ -790,8 +790,8 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       fn_out[b.gone[k]] = 0.0;
     }
     // 3D: the partners' force and moment lines, read and written after the kernel, fetched
-    // while it runs (at 221k spheres and more they came from memory: 14-25% of the pass;
-    // in 2D at 13k disks, all in cache, the loop cost 2%).
+    // while it runs (at 221k spheres they came from memory: the step took 14% less with this
+    // loop; in 2D at 13k disks, all in cache, it cost 2%).
     if constexpr (Dim == 3)
       for (int k = 0; k < count; ++k) {
         const std::uint32_t j = pj[b.e[k]];
