@@ -518,6 +518,9 @@ typename ContactSystem<Dim>::FacePlane ContactSystem<Dim>::face_plane(const Wall
     f.weight[1] = inv2 * cross(out, ab);
     f.weight_offset[0] = dot(f.weight[0], a);
     f.weight_offset[1] = dot(f.weight[1], a);
+    // Node k's altitude squared over its weight squared: |out|^2 / |opposite edge|^2.
+    const V bc = ac - ab;
+    f.edge_scale = {length2 / norm2(bc), length2 / norm2(ac), length2 / norm2(ab)};
     f.valid = true;
   } else {
     (void)walls, (void)p;
@@ -1008,6 +1011,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
               dist = std::abs(height);
               outside = height > 0.0;
               done = true;
+            } else if (f.clear_of(height, {wa, wb, wc}, r)) {
+              // Past an edge's line by more than the radius allows: no closest point needed.
+              cand.pop_back();
+              clear(e);
+              continue;
             }
           }
         }

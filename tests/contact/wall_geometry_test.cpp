@@ -102,6 +102,33 @@ TEST(SharedEdge, ParticleBeyondTheOuterEdgeTouchesTheEdgeOnce) {
   EXPECT_DOUBLE_EQ(t.sim.walls().load(1).normal_force, 0.0);
 }
 
+TEST(SlantedEdge, ASphereBesideItTouchesWithinItsRadiusAndNotBeyond) {
+  // Triangle (0,0) (2,0) (0,1): its hypotenuse is slanted, so the pass's cull by the distance
+  // from the edge's line (weights scaled by the altitude) is tested off the axes. Centres
+  // beside the hypotenuse's midpoint at 0.1 % inside and outside one radius (r = 0.1).
+  auto wall_contacts = [](double reach, double* force) {
+    Simulation<3> sim{SimulationSettings<3>{}};
+    auto& w = sim.walls();
+    const NodeId a = w.add_node(Vec3{{0, 0, 0}}), b = w.add_node(Vec3{{2, 0, 0}}), c = w.add_node(Vec3{{0, 1, 0}});
+    w.add_piece({a, c, b});  // outward -z: the particles at z > 0
+    const double h = 0.06, d = std::sqrt(reach * reach - h * h);
+    const Vec3 out = Vec3{{1, 2, 0}} / std::sqrt(5.0);
+    sim.particles().add(0, Vec3{{1, 0.5, h}} + d * out, 0.1, 2650.0);
+    sim.initialize();
+    sim.contacts().update(sim.particles(), sim.walls());
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+    *force = norm(sim.particles().force[0]);
+    return sim.contacts().stats().wall_contacts;
+  };
+  const double kn = ContactSettings{}.wall[0].kn;
+  double force = 0.0;
+  EXPECT_EQ(wall_contacts(0.1 * (1 - 1e-3), &force), 1u);
+  EXPECT_NEAR(force, kn * 0.1 * 1e-3, 1e-6 * kn * 1e-4);
+  EXPECT_EQ(wall_contacts(0.1 * (1 + 1e-3), &force), 0u);
+  EXPECT_EQ(force, 0.0);
+}
+
 TEST(SharedVertex, ParticleAtACornerSharedByBothTrianglesIsPushedOnceAndTheLoadSplit) {
   TwoTriangles t(Vec3{{-0.05, -0.05, 0.05}});  // nearest to node (0,0,0), shared by both
   const double kn = t.sim.contacts().settings().wall[0].kn;
