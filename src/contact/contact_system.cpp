@@ -465,9 +465,15 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
   const std::size_t nw = wall_piece_.size();
   wall_rows_.clear();
-  for (std::size_t k = 0; k < n; ++k)
-    if (wall_start_[k + 1] > wall_start_[k])
-      wall_rows_.push_back({static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1]});
+  for (std::size_t k = 0; k < n; ++k) {
+    if (wall_start_[k + 1] == wall_start_[k]) continue;
+    bool meshed = false;
+    for (std::uint32_t e = wall_start_[k]; e < wall_start_[k + 1]; ++e) {
+      const PieceKind kind = walls.piece(wall_piece_[e]).kind;
+      meshed = meshed || kind == PieceKind::Segment || kind == PieceKind::Triangle;
+    }
+    wall_rows_.push_back({static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1], meshed});
+  }
   wall_hist_.assign(nw, ContactHistory<Dim>{});
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
@@ -518,9 +524,11 @@ typename ContactSystem<Dim>::FacePlane ContactSystem<Dim>::face_plane(const Wall
     f.weight[1] = inv2 * cross(out, ab);
     f.weight_offset[0] = dot(f.weight[0], a);
     f.weight_offset[1] = dot(f.weight[1], a);
-    // Node k's altitude squared over its weight squared: |out|^2 / |opposite edge|^2.
-    const V bc = ac - ab;
-    f.edge_scale = {length2 / norm2(bc), length2 / norm2(ac), length2 / norm2(ab)};
+    // Node k's altitude squared over its weight squared: |out|^2 / |opposite edge|^2 (one
+    // division for the three).
+    const double ea = norm2(ac - ab), eb = norm2(ac), ec = norm2(ab);
+    const double s = length2 / (ea * eb * ec);
+    f.edge_scale = {s * eb * ec, s * ea * ec, s * ea * eb};
     f.valid = true;
   } else {
     (void)walls, (void)p;
@@ -924,6 +932,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     wall_fn_[e] = 0.0;
   };
 
+  const std::uint32_t e_last = wall_rows_[rows.last - 1].last - 1;  // the call's last entry
   for (auto it = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.first),
             last = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.last);
        it != last; ++it) {
@@ -931,12 +940,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     const std::uint32_t b = it->first, e_end = it->last;
     const double r = P.radius[i];
     const V x = P.position[i];
-    bool meshed = false;
-    for (std::uint32_t e = b; e < e_end && !meshed; ++e) {
-      const PieceKind kind = W.piece(wall_piece_[e]).kind;
-      meshed = kind == PieceKind::Segment || kind == PieceKind::Triangle;
-    }
-    if (!meshed) {
+    if (!it->meshed) {
       // Planes and cylinders only: face contacts, nothing shared.
       for (std::uint32_t e = b; e < e_end; ++e) {
         const PieceId p = wall_piece_[e];
@@ -966,6 +970,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
+      if constexpr (Dim == 3) {
+        // The plane and the piece 8 entries on (gathers the hardware cannot follow).
+        const PieceId pa = wall_piece_[std::min(e + 8, e_last)];
+        const char* ahead = reinterpret_cast<const char*>(&face_[pa]);
+        __builtin_prefetch(ahead);
+        __builtin_prefetch(ahead + 64);
+        __builtin_prefetch(&W.piece(pa));
+      }
       const PieceKind kind = W.piece(p).kind;
       double height = 0.0;  // of the centre above a triangle's plane (3D), > 0 outside
       if constexpr (Dim == 3) {
@@ -994,7 +1006,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       } else {
         double dist = 0.0;
         bool outside = false;  // the centre is outside a triangle's plane (3D)
-        bool done = false;
         if constexpr (Dim == 3) {
           const FacePlane& f = face_[p];  // this pass's plane of the triangle
           if (f.valid) {
@@ -1005,13 +1016,17 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             const double wa = 1.0 - wb - wc;
             constexpr double kClear = 1e-9;
             if (wa > kClear && wb > kClear && wc > kClear) {
+              // Inside or (one-sided) outside, the normal is the face's and the signed
+              // distance the height's negative.
               c.cp.point = x - height * f.normal;
               c.cp.distance2 = height * height;
               c.cp.weights = {wa, wb, wc};
-              dist = std::abs(height);
-              outside = height > 0.0;
-              done = true;
-            } else if (f.clear_of(height, {wa, wb, wc}, r)) {
+              c.distance = -height;
+              c.normal = f.normal;
+              c.touching = std::abs(height) < r;
+              continue;
+            }
+            if (f.clear_of(height, {wa, wb, wc}, r)) {
               // Past an edge's line by more than the radius allows: no closest point needed.
               cand.pop_back();
               clear(e);
@@ -1019,7 +1034,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             }
           }
         }
-        if (!done) {
+        {
           const Piece<Dim>& pc = W.piece(p);
           if constexpr (Dim == 3)
             c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),

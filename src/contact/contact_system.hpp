@@ -207,6 +207,7 @@ class ContactSystem {
   std::vector<V> wall_point_;
   struct WallRow {
     std::uint32_t slot, first, last;  // a slot with candidates and its entries [first, last)
+    bool meshed;                      // some of them segments or triangles
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 
