@@ -189,7 +189,11 @@ class FlexibleMesh final : public LateralBoundary<3> {
 
   int wrap(int j) const { return ((j % np_) + np_) % np_; }
   std::size_t local_node(int k, int j) const { return static_cast<std::size_t>(k * np_ + wrap(j)); }
-  bool triangle_active(std::size_t t) const { return wall_ring_active(ring_of_triangle(t)); }
+  // Wall ring k holds triangles [2 k np, 2 (k + 1) np): a range test, not a division per call.
+  bool triangle_active(std::size_t t) const {
+    const std::size_t per_ring = 2 * static_cast<std::size_t>(np_);
+    return t >= static_cast<std::size_t>(bottom_) * per_ring && t < static_cast<std::size_t>(top_) * per_ring;
+  }
   void ring_stats(const Walls<3>& w, int k, double& z, double& r) const;
   /// Squared least distance of the axis from triangle t's horizontal image (its edges).
   double triangle_axis_distance2(const Walls<3>& w, std::size_t t) const;

@@ -446,7 +446,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       }
       // A triangle's plane first: a centre farther from it than r + skin (with a margin above
       // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
-      const FacePlane f = face_plane(walls, p);
+      FacePlane f;
+      face_plane(walls, p, f);
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
         const double r = particles.radius[i] + skin;
         if (f.beyond(f.height(particles.position[i]), r)) return;
@@ -504,44 +505,45 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   ++stats_.rebuilds;
 }
 
-/// The plane of triangle piece p (invalid for another kind or a degenerate triangle).
+/// The plane of triangle piece p into f (invalid for another kind or a degenerate triangle).
+// Written in place: a plane returned by value and copied in was read back in wide words before
+// its narrower stores had landed (the store-forwarding stall of the wall pass's candidates).
 template <int Dim>
-typename ContactSystem<Dim>::FacePlane ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p) {
-  FacePlane f;
+void ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f) {
+  f.valid = false;
   if constexpr (Dim == 3) {
     const Piece<Dim>& pc = walls.piece(p);
-    if (pc.kind != PieceKind::Triangle) return f;
+    if (!pc.active || pc.kind != PieceKind::Triangle) return;
     const V a = walls.node_position(pc.nodes[0]);
     const V ab = walls.node_position(pc.nodes[1]) - a, ac = walls.node_position(pc.nodes[2]) - a;
     const V out = cross(ab, ac);  // outward, twice the area
     const double length2 = norm2(out);
-    if (!(length2 > 0.0)) return f;
+    if (!(length2 > 0.0)) return;
+    // (Computed in locals and stored once: dots read back from f waited on its stores.)
     const double inv2 = 1.0 / length2;  // one division per triangle: this runs every pass
-    f.normal = std::sqrt(inv2) * out;
-    f.offset = dot(f.normal, a);
+    const V normal = std::sqrt(inv2) * out;
     // Barycentric weight of b at x: ((x - a) x ac) . out / |out|^2 = (x - a) . (ac x out) / |out|^2.
-    f.weight[0] = inv2 * cross(ac, out);
-    f.weight[1] = inv2 * cross(out, ab);
-    f.weight_offset[0] = dot(f.weight[0], a);
-    f.weight_offset[1] = dot(f.weight[1], a);
+    const V wb = inv2 * cross(ac, out), wc = inv2 * cross(out, ab);
     // Node k's altitude squared over its weight squared: |out|^2 / |opposite edge|^2 (one
     // division for the three).
     const double ea = norm2(ac - ab), eb = norm2(ac), ec = norm2(ab);
     const double s = length2 / (ea * eb * ec);
+    f.normal = normal;
+    f.offset = dot(normal, a);
+    f.weight = {wb, wc};
+    f.weight_offset = {dot(wb, a), dot(wc, a)};
     f.edge_scale = {s * eb * ec, s * ea * ec, s * ea * eb};
     f.valid = true;
   } else {
     (void)walls, (void)p;
   }
-  return f;
 }
 
 template <int Dim>
 void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
   if constexpr (Dim == 3) {
     face_.resize(walls.piece_count());
-    for (PieceId p = 0; p < walls.piece_count(); ++p)
-      face_[p] = walls.piece(p).active ? face_plane(walls, p) : FacePlane{};
+    for (PieceId p = 0; p < walls.piece_count(); ++p) face_plane(walls, p, face_[p]);
   } else {
     (void)walls;
   }

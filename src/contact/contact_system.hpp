@@ -267,7 +267,7 @@ class ContactSystem {
     }
   };
   std::vector<FacePlane> face_;
-  static FacePlane face_plane(const Walls<Dim>& walls, PieceId p);
+  static void face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f);
 
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
