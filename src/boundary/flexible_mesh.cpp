@@ -225,6 +225,16 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   };
   const double v_max = no_contact_speed<3>(servo, ctx.dt);
   const bool guard = spec_.overlap_guard > 0.0;
+  // The nodes' horizontal radii, once: limit_node_offset reads each node's for its six
+  // neighbours (the nodes do not move until the walls advance).
+  if (spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0) {
+    node_radius_.resize(nodes_.size());
+    for (int k = bottom_; k <= top_; ++k)
+      for (int j = 0; j < np_; ++j) {
+        const std::size_t i = local_node(k, j);
+        node_radius_[i] = horizontal_radius(walls.node_position(nodes_[i]));
+      }
+  }
   for (int k = bottom_; k <= top_; ++k) {
     const bool vertex = k == bottom_ || k == top_;
     for (int j = 0; j < np_; ++j) {
@@ -293,11 +303,11 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
     for (const std::uint32_t m : tri_nodes_[t]) {
       if (m == i || n == 6 || std::find(seen.begin(), seen.begin() + n, m) != seen.begin() + n) continue;
       seen[static_cast<std::size_t>(n++)] = m;
-      const Vec3& x = walls.node_position(nodes_[m]);
-      r_mean += horizontal_radius(x);
+      const double rm = node_radius_[m];
+      r_mean += rm;
       if (m < ring_begin || m >= ring_begin + static_cast<std::size_t>(np_)) {
-        r_next += horizontal_radius(x);
-        z_next += x[2];
+        r_next += rm;
+        z_next += walls.node_position(nodes_[m])[2];
         ++n_next;
       }
     }

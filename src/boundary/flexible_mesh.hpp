@@ -222,6 +222,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
 
   // Per-step scratch (preallocated in build).
   std::vector<double> ring_z_, ring_r_;  // per node ring: mean height, mean horizontal radius
+  std::vector<double> node_radius_;      // per node: horizontal radius this step (control)
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;
   std::vector<double> tri_vel_;
