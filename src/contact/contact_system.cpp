@@ -898,9 +898,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   cand.reserve(16);
   PassStats s = st;
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
-  // among p and the pieces that merged into it).
+  // among p and the pieces that merged into it). Inlined: called, its arguments went through
+  // memory (in-process A/B, 3D presets: wall rows -6%, rigid and WRA alike).
   auto apply = [&](std::size_t i, std::uint32_t e, const V& x, double r, double distance, const V& nrm,
-                   const V& vwall, const ContactParams& law, double share, auto&& more_loads) {
+                   const V& vwall, const ContactParams& law, double share,
+                   auto&& more_loads) __attribute__((always_inline)) {
     const double overlap = r - distance;
     const V ri = (r - 0.5 * overlap) * nrm;
     ContactKinematics<Dim> k;
