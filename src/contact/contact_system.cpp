@@ -469,10 +469,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   for (std::size_t k = 0; k < n; ++k) {
     if (wall_start_[k + 1] == wall_start_[k]) continue;
     bool meshed = false;
-    for (std::uint32_t e = wall_start_[k]; e < wall_start_[k + 1]; ++e) {
-      const PieceKind kind = walls.piece(wall_piece_[e]).kind;
-      meshed = meshed || kind == PieceKind::Segment || kind == PieceKind::Triangle;
-    }
+    for (std::uint32_t e = wall_start_[k]; e < wall_start_[k + 1]; ++e)
+      meshed = meshed || on_nodes(walls.piece(wall_piece_[e]).kind);
     wall_rows_.push_back({static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1], meshed});
   }
   wall_hist_.assign(nw, ContactHistory<Dim>{});
@@ -999,12 +997,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       if (kind == PieceKind::Plane) {
         const Plane<Dim>& pl = W.plane_of(p);
         const auto pd = plane_distance(pl, x);
-        c.cp.point = x - pd.distance * pl.normal;
         c.distance = pd.distance;  // signed: a centre behind the plane is pushed back out
         c.touching = pd.inside && pd.distance < r;
       } else if (kind == PieceKind::Cylinder) {
         const auto cd = cylinder_distance(W.cylinder_of(p), x);
-        c.cp.point = x + cd.distance * cd.outward;
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
@@ -1013,8 +1009,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         if constexpr (Dim == 3) {
           const FacePlane& f = face_[p];  // this pass's plane of the triangle
           if (f.valid) {
-            // A centre above the face's interior (every weight clear of zero): the closest point
-            // is its projection, found from the plane and the weights alone.
+            // A centre above the face's interior (every weight clear of zero) is closest to its
+            // projection: the plane and the weights give all the contact needs.
             const double wb = dot(f.weight[0], x) - f.weight_offset[0];
             const double wc = dot(f.weight[1], x) - f.weight_offset[1];
             const double wa = 1.0 - wb - wc;
@@ -1022,8 +1018,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             if (wa > kClear && wb > kClear && wc > kClear) {
               // Inside or (one-sided) outside, the normal is the face's and the signed
               // distance the height's negative.
-              c.cp.point = x - height * f.normal;
-              c.cp.distance2 = height * height;
               c.cp.weights = {wa, wb, wc};
               c.distance = -height;
               c.normal = f.normal;
@@ -1038,17 +1032,15 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             }
           }
         }
-        {
-          const Piece<Dim>& pc = W.piece(p);
-          if constexpr (Dim == 3)
-            c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
-                                       W.node_position(pc.nodes[2]), pc.nodes);
-          else
-            c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
-                                         pc.nodes[0], pc.nodes[1]);
-          dist = std::sqrt(c.cp.distance2);
-          if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
-        }
+        const Piece<Dim>& pc = W.piece(p);
+        if constexpr (Dim == 3)
+          c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
+                                     W.node_position(pc.nodes[2]), pc.nodes);
+        else
+          c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
+                                       pc.nodes[0], pc.nodes[1]);
+        dist = std::sqrt(c.cp.distance2);
+        if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
         c.distance = dist;
         c.touching = dist < r && dist > 1e-12 * r;
         if (c.touching) c.normal = (c.cp.point - x) / dist;
@@ -1073,8 +1065,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // feature wins; otherwise the feature's contact counts once, its load split.
     auto holds = [&](const Candidate& c, const Feature& f) {
       const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
-      const bool on_mesh = pc.kind == PieceKind::Segment || pc.kind == PieceKind::Triangle;
-      return on_mesh && piece_has_feature(pc.nodes, Dim, f);
+      return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
     };
     // (Both passes look only at touching edge and vertex candidates.)
     if (on_feature) {

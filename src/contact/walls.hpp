@@ -24,6 +24,8 @@
 namespace flexdem {
 
 enum class PieceKind : std::uint8_t { Plane, Segment, Triangle, Cylinder };
+/// A piece over shared nodes (a segment or a triangle): its edges and vertices can be shared.
+constexpr bool on_nodes(PieceKind k) { return k == PieceKind::Segment || k == PieceKind::Triangle; }
 enum class PlaneShape : std::uint8_t { Unbounded, Rectangle, Disc };
 
 template <int Dim>
