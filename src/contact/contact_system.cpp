@@ -503,45 +503,86 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   ++stats_.rebuilds;
 }
 
+/// The planes of simd::lanes<T> triangle pieces (active ones), lane l into *out[l]: the same
+/// IEEE operations in every lane as for one (T = double), so a lane is bit-identical to it.
+template <int Dim>
+template <class T>
+void ContactSystem<Dim>::face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out) {
+  if constexpr (Dim == 3) {
+    using W = kernel::V<T, 3>;
+    constexpr int L = simd::lanes<T>;
+    auto node = [&](int k) {  // node k of every lane's triangle
+      W v;
+      for (int d = 0; d < 3; ++d)
+        v.c[d] = simd::make<T>([&](int l) { return walls.node_position(walls.piece(p[l]).nodes[k])[d]; });
+      return v;
+    };
+    auto minus = [](const W& u, const W& v) { return W{{u.c[0] - v.c[0], u.c[1] - v.c[1], u.c[2] - v.c[2]}}; };
+    auto scaled = [](const T& s, const W& v) { return W{{s * v.c[0], s * v.c[1], s * v.c[2]}}; };
+    const W a = node(0);
+    const W ab = minus(node(1), a), ac = minus(node(2), a);
+    const W n = kernel::cross(ab, ac);  // outward, twice the area
+    const T length2 = kernel::dot(n, n);
+    const T inv2 = simd::splat<T>(1.0) / length2;  // one division per triangle: this runs every pass
+    const W normal = scaled(simd::sqrt(inv2), n);
+    // Barycentric weight of b at x: ((x - a) x ac) . n / |n|^2 = (x - a) . (ac x n) / |n|^2.
+    const W wb = scaled(inv2, kernel::cross(ac, n)), wc = scaled(inv2, kernel::cross(n, ab));
+    // Node k's altitude squared over its weight squared: |n|^2 / |opposite edge|^2 (one
+    // division for the three).
+    const W bc = minus(ac, ab);
+    const T ea = kernel::dot(bc, bc), eb = kernel::dot(ac, ac), ec = kernel::dot(ab, ab);
+    const T s = length2 / (ea * eb * ec);
+    const T offset = kernel::dot(normal, a), offset_b = kernel::dot(wb, a), offset_c = kernel::dot(wc, a);
+    const T scale_a = s * eb * ec, scale_b = s * ea * ec, scale_c = s * ea * eb;
+    for (int l = 0; l < L; ++l) {
+      FacePlane& f = *out[l];
+      auto at = [l](const W& v) { return V{{simd::lane(v.c[0], l), simd::lane(v.c[1], l), simd::lane(v.c[2], l)}}; };
+      f.normal = at(normal);
+      f.offset = simd::lane(offset, l);
+      f.weight = {at(wb), at(wc)};
+      f.weight_offset = {simd::lane(offset_b, l), simd::lane(offset_c, l)};
+      f.edge_scale = {simd::lane(scale_a, l), simd::lane(scale_b, l), simd::lane(scale_c, l)};
+      f.valid = simd::lane(length2, l) > 0.0;
+    }
+  } else {
+    (void)walls, (void)p, (void)out;
+  }
+}
+
 /// The plane of triangle piece p into f (invalid for another kind or a degenerate triangle).
-// Written in place: a plane returned by value and copied in was read back in wide words before
-// its narrower stores had landed (the store-forwarding stall of the wall pass's candidates).
 template <int Dim>
 void ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f) {
   f.valid = false;
   if constexpr (Dim == 3) {
     const Piece<Dim>& pc = walls.piece(p);
     if (!pc.active || pc.kind != PieceKind::Triangle) return;
-    const V a = walls.node_position(pc.nodes[0]);
-    const V ab = walls.node_position(pc.nodes[1]) - a, ac = walls.node_position(pc.nodes[2]) - a;
-    const V out = cross(ab, ac);  // outward, twice the area
-    const double length2 = norm2(out);
-    if (!(length2 > 0.0)) return;
-    // (Computed in locals and stored once: dots read back from f waited on its stores.)
-    const double inv2 = 1.0 / length2;  // one division per triangle: this runs every pass
-    const V normal = std::sqrt(inv2) * out;
-    // Barycentric weight of b at x: ((x - a) x ac) . out / |out|^2 = (x - a) . (ac x out) / |out|^2.
-    const V wb = inv2 * cross(ac, out), wc = inv2 * cross(out, ab);
-    // Node k's altitude squared over its weight squared: |out|^2 / |opposite edge|^2 (one
-    // division for the three).
-    const double ea = norm2(ac - ab), eb = norm2(ac), ec = norm2(ab);
-    const double s = length2 / (ea * eb * ec);
-    f.normal = normal;
-    f.offset = dot(normal, a);
-    f.weight = {wb, wc};
-    f.weight_offset = {dot(wb, a), dot(wc, a)};
-    f.edge_scale = {s * eb * ec, s * ea * ec, s * ea * eb};
-    f.valid = true;
-  } else {
-    (void)walls, (void)p;
+    FacePlane* out = &f;
+    face_plane_lanes<double>(walls, &p, &out);
   }
 }
 
 template <int Dim>
 void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
   if constexpr (Dim == 3) {
+    // The active triangles, simd::kWidth at a time (the rest one by one); other pieces invalid.
     face_.resize(walls.piece_count());
-    for (PieceId p = 0; p < walls.piece_count(); ++p) face_plane(walls, p, face_[p]);
+    face_pieces_.clear();
+    for (PieceId p = 0; p < walls.piece_count(); ++p) {
+      const Piece<Dim>& pc = walls.piece(p);
+      if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
+      else face_[p].valid = false;
+    }
+    constexpr int L = simd::kWidth;
+    std::size_t k = 0;
+    for (; k + L <= face_pieces_.size(); k += L) {
+      FacePlane* out[L];
+      for (int l = 0; l < L; ++l) out[l] = &face_[face_pieces_[k + static_cast<std::size_t>(l)]];
+      face_plane_lanes<simd::wide>(walls, &face_pieces_[k], out);
+    }
+    for (; k < face_pieces_.size(); ++k) {
+      FacePlane* out = &face_[face_pieces_[k]];
+      face_plane_lanes<double>(walls, &face_pieces_[k], &out);
+    }
   } else {
     (void)walls;
   }

@@ -267,7 +267,10 @@ class ContactSystem {
     }
   };
   std::vector<FacePlane> face_;
+  std::vector<PieceId> face_pieces_;  // face_planes(): the active triangles
   static void face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f);
+  template <class T>
+  static void face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out);
 
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
