@@ -542,14 +542,18 @@ double FlexibleMesh::inner_radius(const Walls<3>& w) const {
   return std::isfinite(r2) ? std::sqrt(r2) * (1.0 - 1e-9) : 0.0;
 }
 
-void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins) const {
+void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins,
+                               std::size_t sectors) const {
   const double inf = std::numeric_limits<double>::infinity();
   std::fill(bins.begin(), bins.end(), inf);
-  if (bins.empty() || !(z1 > z0)) return;
-  const double per_bin = static_cast<double>(bins.size()) / (z1 - z0);
+  sectors = std::max<std::size_t>(sectors, 1);
+  const std::size_t heights = bins.size() / sectors;
+  if (heights == 0 || !(z1 > z0)) return;
+  const double per_bin = static_cast<double>(heights) / (z1 - z0);
   const auto bin = [&](double z) {
-    return static_cast<std::size_t>(std::clamp(std::floor((z - z0) * per_bin), 0.0, static_cast<double>(bins.size() - 1)));
+    return static_cast<std::size_t>(std::clamp(std::floor((z - z0) * per_bin), 0.0, static_cast<double>(heights - 1)));
   };
+  const double per_sector = static_cast<double>(sectors) / (2.0 * kPi);
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
   double global2 = inf;
   for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
@@ -559,9 +563,35 @@ void FlexibleMesh::inner_radii(const Walls<3>& w, double z0, double z1, std::spa
       lo = std::min(lo, w.node_position(nodes_[n])[2]);
       hi = std::max(hi, w.node_position(nodes_[n])[2]);
     }
-    const double r2 = triangle_axis_distance2(w, t);
+    double r2 = triangle_axis_distance2(w, t);
     global2 = std::min(global2, r2);
-    for (std::size_t b = bin(lo), last = bin(hi); b <= last; ++b) bins[b] = std::min(bins[b], r2);
+    // The sectors of the nodes' angles (a triangle whose horizontal image misses the axis spans
+    // the angles of its corners, less than pi), a hair wider for roundoff; one that may pass
+    // over the axis bounds every sector at its heights by zero.
+    long s_lo = 0, s_hi = static_cast<long>(sectors) - 1;
+    if (sectors > 1) {
+      const Vec3& a = w.node_position(nodes_[tn[0]]);
+      const double ta = std::atan2(a[1], a[0]);
+      double lo_t = 0.0, hi_t = 0.0;
+      for (int k = 1; k < 3; ++k) {
+        const Vec3& p = w.node_position(nodes_[tn[static_cast<std::size_t>(k)]]);
+        const double d = std::remainder(std::atan2(p[1], p[0]) - ta, 2.0 * kPi);
+        lo_t = std::min(lo_t, d);
+        hi_t = std::max(hi_t, d);
+      }
+      if (hi_t - lo_t < 0.9 * kPi) {
+        s_lo = static_cast<long>(std::floor((ta + lo_t - 1e-9 + kPi) * per_sector));
+        s_hi = static_cast<long>(std::floor((ta + hi_t + 1e-9 + kPi) * per_sector));
+      } else {
+        r2 = 0.0;
+      }
+    }
+    const long n_s = static_cast<long>(sectors);
+    for (std::size_t b = bin(lo), last = bin(hi); b <= last; ++b)
+      for (long s = s_lo; s <= s_hi; ++s) {
+        double& r = bins[b * sectors + static_cast<std::size_t>(((s % n_s) + n_s) % n_s)];
+        r = std::min(r, r2);
+      }
   }
   // Bins no triangle reaches (none, for a mesh between the platens) take the global radius,
   // inner_radius(); a hair inside, as there.

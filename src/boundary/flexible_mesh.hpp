@@ -133,9 +133,11 @@ class FlexibleMesh final : public LateralBoundary<3> {
   /// point of a triangle's horizontal image to the axis lies on an edge, the axis being inside):
   /// nothing of the lateral surface is nearer the axis, so a point nearer lies inside.
   double inner_radius(const Walls<3>& w) const override;
-  /// By height: each triangle bounds the bins its nodes' axial range overlaps (a non-uniform
-  /// mesh, WSA's, has many points inside that the global radius leaves to the exact test).
-  void inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins) const override;
+  /// By height and angle: each triangle bounds the bins its nodes' axial range and angular
+  /// range overlap (a non-uniform mesh, WSA's, has many points inside that the global radius
+  /// leaves to the exact test; a node pulled in lowers only the bins around it).
+  void inner_radii(const Walls<3>& w, double z0, double z1, std::span<double> bins,
+                   std::size_t sectors = 1) const override;
   /// (mean axial coordinate, mean horizontal radius) of each active node ring, bottom to top.
   std::vector<std::pair<double, double>> profile(const Walls<3>& w) const override;
   /// Active triangles whose image in the (R theta, z) plane of the cylinder is not

@@ -7,6 +7,7 @@
 // planes owned by the lab protocol; a lateral boundary reads their position
 // and velocity (its vertices ride on them) through their piece ids.
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <string_view>
@@ -35,6 +36,13 @@ enum class NodeWeights : unsigned char {
   Area = Length
 };
 
+/// Which of `sectors` equal sectors of angle about the axis holds the horizontal direction
+/// (x, y): sector s spans [-pi + 2 pi s / sectors, -pi + 2 pi (s + 1) / sectors).
+inline std::size_t sector_of(double x, double y, std::size_t sectors) {
+  const double t = (std::atan2(y, x) + kPi) * (static_cast<double>(sectors) / (2.0 * kPi));
+  return std::min(sectors - 1, static_cast<std::size_t>(std::max(0.0, t)));
+}
+
 template <int Dim>
 struct PlatenIds {
   PieceId bottom = 0;  // inward normal +axial
@@ -61,9 +69,11 @@ class LateralBoundary : public WallController<Dim> {
   /// A horizontal distance from the axis within which every point axially strictly between the
   /// platens is inside (contains() need not be asked); 0 when the boundary gives none.
   virtual double inner_radius(const Walls<Dim>& /*w*/) const { return 0.0; }
-  /// The same by height: bins[b] is such a distance for the points with axial coordinate in
-  /// bin b of [z0, z1] (equal bins). Default: inner_radius() in every bin.
-  virtual void inner_radii(const Walls<Dim>& w, double /*z0*/, double /*z1*/, std::span<double> bins) const {
+  /// The same by height and angle: bins[b * sectors + s] is such a distance for the points
+  /// with axial coordinate in bin b of [z0, z1] (equal bins) and angle in sector s (see
+  /// sector_of). Default: inner_radius() in every bin.
+  virtual void inner_radii(const Walls<Dim>& w, double /*z0*/, double /*z1*/, std::span<double> bins,
+                           std::size_t /*sectors*/ = 1) const {
     std::fill(bins.begin(), bins.end(), inner_radius(w));
   }
   /// Horizontal distance of the boundary from the axis at its nodes / bins, for the

@@ -637,17 +637,28 @@ class Runner {
     std::size_t n = 0, beyond = 0;
     // Centres nearer the axis than every point of the lateral boundary at their height are
     // inside without the exact test (the winding number over the mesh: most of the check's cost).
-    constexpr std::size_t kBins = 64;
-    std::array<double, kBins> r_in{};
-    lateral_->inner_radii(W, z0, z1, r_in);
+    // By height, then (3D) by height and angle for the centres the first leaves: one atan2
+    // each instead of one per triangle.
+    constexpr std::size_t kBins = 64, kSectors = Dim == 3 ? 32 : 1;
+    std::array<double, kBins * kSectors> r_in{};
+    lateral_->inner_radii(W, z0, z1, r_in, kSectors);
+    std::array<double, kBins> r_height{};
+    for (std::size_t b = 0; b < kBins; ++b)
+      r_height[b] = *std::min_element(r_in.begin() + static_cast<std::ptrdiff_t>(b * kSectors),
+                                      r_in.begin() + static_cast<std::ptrdiff_t>((b + 1) * kSectors));
     const double per_bin = static_cast<double>(kBins) / (z1 - z0);
     for (std::size_t i = 0; i < p.n_local; ++i) {
       const V& x = p.position[i];
       if (x[Dim - 1] > z0 && x[Dim - 1] < z1) {
-        const double r = r_in[std::min(kBins - 1, static_cast<std::size_t>((x[Dim - 1] - z0) * per_bin))];
+        const std::size_t b = std::min(kBins - 1, static_cast<std::size_t>((x[Dim - 1] - z0) * per_bin));
         double rh2 = 0.0;
         for (int d = 0; d < Dim - 1; ++d) rh2 += x[d] * x[d];
+        const double r = r_height[b];
         if (r > 0.0 && rh2 < r * r) continue;
+        if constexpr (Dim == 3) {
+          const double rs = r_in[b * kSectors + sector_of(x[0], x[1], kSectors)];
+          if (rs > 0.0 && rh2 < rs * rs) continue;
+        }
       }
       if (!(x[Dim - 1] < z0 || x[Dim - 1] > z1 || !lateral_->contains(W, x))) continue;
       if (held[i]) {

@@ -569,6 +569,43 @@ TEST(FlexibleMesh, InnerRadiusIsTheRingChordsDistanceAndEveryPointWithinIsContai
   EXPECT_FALSE(rig.mesh.contains(rig.walls, Vec3{{1.001 * want * std::cos(mid), 1.001 * want * std::sin(mid), 0.3}}));
 }
 
+TEST(FlexibleMesh, InnerRadiiByAngleAreLoweredOnlyAroundAPulledNodeAndEveryPointWithinIsContained) {
+  // WSA's case: one node at mid-height pulled in to 0.6 R. By height alone, its heights' bins
+  // fall to about 0.6 R all round; by height and angle, only the sectors around it do.
+  Rig rig(paper_spec());
+  const NodeId pulled = rig.mesh.nodes()[static_cast<std::size_t>(7 * 30 + 4)];  // node ring 7, node 4
+  Vec3 xp = rig.walls.node_position(pulled);
+  const double angle = std::atan2(xp[1], xp[0]);
+  xp[0] *= 0.6, xp[1] *= 0.6;
+  rig.walls.set_node_position(pulled, xp);
+  constexpr std::size_t kHeights = 64, kSectors = 32;
+  std::vector<double> by_height(kHeights), bins(kHeights * kSectors);
+  rig.mesh.inner_radii(rig.walls, 0.0, kH, by_height);
+  rig.mesh.inner_radii(rig.walls, 0.0, kH, bins, kSectors);
+  const std::size_t b = static_cast<std::size_t>(xp[2] / kH * kHeights);
+  EXPECT_LT(by_height[b], 0.61 * kR);
+  const std::size_t near = sector_of(std::cos(angle), std::sin(angle), kSectors);
+  const std::size_t far = sector_of(-std::cos(angle), -std::sin(angle), kSectors);
+  EXPECT_LT(bins[b * kSectors + near], 0.61 * kR);
+  EXPECT_GT(bins[b * kSectors + far], 0.95 * kR);
+  for (std::size_t h = 0; h < kHeights; ++h) {  // the least over the sectors is the height's bin
+    const auto row = bins.begin() + static_cast<std::ptrdiff_t>(h * kSectors);
+    EXPECT_DOUBLE_EQ(*std::min_element(row, row + kSectors), by_height[h]) << "height bin " << h;
+  }
+  // Points within their bin's radius, many of them a hair within, are all inside.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int k = 0; k < 2000; ++k) {
+    const double z = kH * (0.3 + 0.4 * u(rng));  // around the pulled node's heights
+    const double a = angle + 0.6 * (u(rng) - 0.5);
+    const std::size_t bin = std::min(kHeights - 1, static_cast<std::size_t>(z / kH * kHeights)) * kSectors +
+                            sector_of(std::cos(a), std::sin(a), kSectors);
+    const double r = bins[bin] * (k % 2 ? std::sqrt(u(rng)) : 1.0 - 1e-6 * u(rng));
+    EXPECT_TRUE(rig.mesh.contains(rig.walls, Vec3{{r * std::cos(a), r * std::sin(a), z}}))
+        << "z " << z << " angle " << a << " r " << r;
+  }
+}
+
 TEST(FlexibleMesh, InnerRadiiByHeightAreTighterAndEveryPointWithinIsContained) {
   // An uneven mesh (WSA-like): node radii from 0.8 R at the bottom to 1.3 R at the top, with
   // a random 5% on each node.
