@@ -228,6 +228,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   // The nodes' horizontal radii, once: limit_node_offset reads each node's for its six
   // neighbours (the nodes do not move until the walls advance).
   if (spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0) {
+    find_neighbours();
     node_radius_.resize(nodes_.size());
     for (int k = bottom_; k <= top_; ++k)
       for (int j = 0; j < np_; ++j) {
@@ -288,28 +289,43 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   if (clamped) ++clamped_steps;
 }
 
+void FlexibleMesh::find_neighbours() {
+  if (rings_found_ == std::array<int, 2>{bottom_, top_} && neighbours_.size() == nodes_.size()) return;
+  neighbours_.assign(nodes_.size(), NodeNeighbours{});
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    NodeNeighbours& nb = neighbours_[i];
+    const std::size_t ring_begin = i - i % static_cast<std::size_t>(np_);
+    for (int q = 0; q < node_tri_count_[i]; ++q) {
+      const std::uint32_t t = node_tris_[i][static_cast<std::size_t>(q)];
+      if (!triangle_active(t)) continue;
+      for (const std::uint32_t m : tri_nodes_[t]) {
+        const auto seen = nb.node.begin() + nb.count;
+        if (m == i || nb.count == 6 || std::find(nb.node.begin(), seen, m) != seen) continue;
+        if (m < ring_begin || m >= ring_begin + static_cast<std::size_t>(np_)) nb.other_ring |= std::uint8_t(1u << nb.count);
+        nb.node[nb.count++] = m;
+      }
+    }
+  }
+  rings_found_ = {bottom_, top_};
+}
+
 bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in,
                                      double v_max, double dt) const {
   // The neighbours of node i: the other nodes of its active triangles; those of a vertex node
   // in the next node ring apart.
   const bool vertex = k == bottom_ || k == top_;
-  const std::size_t ring_begin = static_cast<std::size_t>(k * np_);
-  std::array<std::uint32_t, 6> seen{};
+  const NodeNeighbours& nb = neighbours_[i];
   double r_mean = 0.0, r_next = 0.0, z_next = 0.0;
-  int n = 0, n_next = 0;
-  for (int q = 0; q < node_tri_count_[i]; ++q) {
-    const std::uint32_t t = node_tris_[i][static_cast<std::size_t>(q)];
-    if (!triangle_active(t)) continue;
-    for (const std::uint32_t m : tri_nodes_[t]) {
-      if (m == i || n == 6 || std::find(seen.begin(), seen.begin() + n, m) != seen.begin() + n) continue;
-      seen[static_cast<std::size_t>(n++)] = m;
-      const double rm = node_radius_[m];
-      r_mean += rm;
-      if (m < ring_begin || m >= ring_begin + static_cast<std::size_t>(np_)) {
-        r_next += rm;
-        z_next += walls.node_position(nodes_[m])[2];
-        ++n_next;
-      }
+  const int n = nb.count;
+  int n_next = 0;
+  for (int q = 0; q < n; ++q) {
+    const std::uint32_t m = nb.node[static_cast<std::size_t>(q)];
+    const double rm = node_radius_[m];
+    r_mean += rm;
+    if (nb.other_ring >> q & 1u) {
+      r_next += rm;
+      z_next += walls.node_position(nodes_[m])[2];
+      ++n_next;
     }
   }
   if (n == 0) return false;

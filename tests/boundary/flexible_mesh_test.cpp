@@ -552,6 +552,54 @@ TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfTheNextRing) {
   }
 }
 
+TEST(FlexibleMesh, AfterAPromotionTheNewVertexRingIsHeldAgainstTheRingBelowIt) {
+  // As above, at the top after the top wall ring was retired: node (14, 3), now a vertex node,
+  // has its neighbours in node ring 13 only (a control step before the promotion found them
+  // over ring 15 too: they must be found again).
+  FlexibleMeshSpec s = paper_spec();
+  s.servo = MeshServo::Triangle;
+  s.project_normal = true;
+  s.vertex_slope = 1.0;
+  Rig rig(s);
+  rig.control();
+  const double h = kH / 15.0;
+  {
+    const NodeId n = rig.mesh.node(14, 5);
+    Vec3 x = rig.walls.node_position(n);
+    x[2] = kH - 0.5 * h;
+    rig.walls.set_node_position(n, x);
+  }
+  rig.walls.plane_of(rig.platens.top).point[2] -= 0.6 * h;
+  rig.after_move(1);
+  ASSERT_EQ(rig.mesh.top_ring(), 14);
+  const auto ln = static_cast<std::uint32_t>(14 * 30 + 3);
+  std::set<std::uint32_t> below;
+  for (std::size_t t : triangles_at(rig.mesh, ln))
+    if (rig.walls.piece(rig.mesh.triangles()[t]).active)
+      for (std::uint32_t q : rig.mesh.triangle_nodes(t))
+        if (q < 14 * 30) below.insert(q);
+  ASSERT_EQ(below.size(), 2u);
+  double r_next = 0.0, z_next = 0.0;
+  for (std::uint32_t q : below) {
+    const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
+    r_next += std::hypot(x[0], x[1]) / 2.0, z_next += x[2] / 2.0;
+  }
+  const NodeId id = rig.mesh.node(14, 3);
+  const Vec3 x0 = rig.walls.node_position(id);
+  const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
+  rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_next + (x0[2] - z_next)) * e);
+  const ServoSettings sv = servo_settings();
+  for (std::size_t t : triangles_at(rig.mesh, ln)) {
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+    l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
+    l.kn_sum = 1e8;
+  }
+  const std::uint64_t limited = rig.mesh.offset_limited_steps;
+  rig.control(2);
+  EXPECT_NEAR(dot(rig.walls.node_velocity(id), e), 0.0, 1e-9);
+  EXPECT_EQ(rig.mesh.offset_limited_steps, limited + 1);
+}
+
 TEST(FlexibleMesh, InnerRadiusIsTheRingChordsDistanceAndEveryPointWithinIsContained) {
   Rig rig(paper_spec());
   const double want = kR * std::cos(kPi / 30);  // the chords of a node ring; the slanted edges are farther
