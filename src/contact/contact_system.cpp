@@ -981,6 +981,9 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
        it != last; ++it) {
     const std::size_t i = it->slot;
     const std::uint32_t b = it->first, e_end = it->last;
+    // The mass of the row 4 on: the pair pass without damping never reads it, so it is not in
+    // cache (in-process A/B, 3D presets: wall rows -2 to -8%, rigid and WRA alike).
+    __builtin_prefetch(&P.mass[it[std::min<std::ptrdiff_t>(4, last - it - 1)].slot]);
     const double r = P.radius[i];
     const V x = P.position[i];
     if (!it->meshed) {
