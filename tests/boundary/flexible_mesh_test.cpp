@@ -511,6 +511,34 @@ TEST(FlexibleMesh, ANodeStaysWithinTheOffsetLimitOfItsNeighboursAndNeverGoesInAg
   }
 }
 
+/// Vertex node (k, j) put out from the mean radius of its two neighbours in node ring `next`
+/// (over its active triangles) by their axial distance from it, one slope of 1, and its
+/// triangles overloaded: Eq. 23 drives it further out. e: its outward radial direction.
+void overload_vertex_past_the_slope(Rig& rig, int k, int j, int next, Vec3& e) {
+  const auto ln = static_cast<std::uint32_t>(k * 30 + j);
+  std::set<std::uint32_t> neighbours;
+  for (std::size_t t : triangles_at(rig.mesh, ln))
+    if (rig.walls.piece(rig.mesh.triangles()[t]).active)
+      for (std::uint32_t q : rig.mesh.triangle_nodes(t))
+        if (q / 30 == static_cast<std::uint32_t>(next)) neighbours.insert(q);
+  ASSERT_EQ(neighbours.size(), 2u);
+  double r_next = 0.0, z_next = 0.0;
+  for (std::uint32_t q : neighbours) {
+    const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
+    r_next += std::hypot(x[0], x[1]) / 2.0, z_next += x[2] / 2.0;
+  }
+  const NodeId id = rig.mesh.node(k, j);
+  const Vec3 x0 = rig.walls.node_position(id);
+  e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
+  rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_next + std::abs(z_next - x0[2])) * e);
+  const ServoSettings sv = servo_settings();
+  for (std::size_t t : triangles_at(rig.mesh, ln)) {
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+    l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
+    l.kn_sum = 1e8;
+  }
+}
+
 TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfTheNextRing) {
   // Vertex node (0, 3) one ring height (6.67 m) out from the mean of its two neighbours in node
   // ring 1, its triangles overloaded: Eq. 23 drives it further out, a slope of 1 holds it.
@@ -520,27 +548,9 @@ TEST(FlexibleMesh, AVertexNodeStaysWithinTheSlopeLimitOfTheNextRing) {
     s.project_normal = true;
     s.vertex_slope = slope;
     Rig rig(s);
-    const auto ln = static_cast<std::uint32_t>(3);
-    std::set<std::uint32_t> above;
-    for (std::size_t t : triangles_at(rig.mesh, ln))
-      for (std::uint32_t q : rig.mesh.triangle_nodes(t))
-        if (q >= 30) above.insert(q);
-    ASSERT_EQ(above.size(), 2u);
-    double r_next = 0.0, z_next = 0.0;
-    for (std::uint32_t q : above) {
-      const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
-      r_next += std::hypot(x[0], x[1]) / 2.0, z_next += x[2] / 2.0;
-    }
+    Vec3 e;
+    ASSERT_NO_FATAL_FAILURE(overload_vertex_past_the_slope(rig, 0, 3, 1, e));
     const NodeId id = rig.mesh.node(0, 3);
-    const Vec3 x0 = rig.walls.node_position(id);
-    const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
-    rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_next + (z_next - x0[2])) * e);
-    const ServoSettings sv = servo_settings();
-    for (std::size_t t : triangles_at(rig.mesh, ln)) {
-      PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
-      l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
-      l.kn_sum = 1e8;
-    }
     rig.control();
     const double vr = dot(rig.walls.node_velocity(id), e);
     if (slope == 0.0) {
@@ -572,28 +582,9 @@ TEST(FlexibleMesh, AfterAPromotionTheNewVertexRingIsHeldAgainstTheRingBelowIt) {
   rig.walls.plane_of(rig.platens.top).point[2] -= 0.6 * h;
   rig.after_move(1);
   ASSERT_EQ(rig.mesh.top_ring(), 14);
-  const auto ln = static_cast<std::uint32_t>(14 * 30 + 3);
-  std::set<std::uint32_t> below;
-  for (std::size_t t : triangles_at(rig.mesh, ln))
-    if (rig.walls.piece(rig.mesh.triangles()[t]).active)
-      for (std::uint32_t q : rig.mesh.triangle_nodes(t))
-        if (q < 14 * 30) below.insert(q);
-  ASSERT_EQ(below.size(), 2u);
-  double r_next = 0.0, z_next = 0.0;
-  for (std::uint32_t q : below) {
-    const Vec3& x = rig.walls.node_position(rig.mesh.nodes()[q]);
-    r_next += std::hypot(x[0], x[1]) / 2.0, z_next += x[2] / 2.0;
-  }
+  Vec3 e;
+  ASSERT_NO_FATAL_FAILURE(overload_vertex_past_the_slope(rig, 14, 3, 13, e));
   const NodeId id = rig.mesh.node(14, 3);
-  const Vec3 x0 = rig.walls.node_position(id);
-  const Vec3 e = Vec3{{x0[0], x0[1], 0.0}} / std::hypot(x0[0], x0[1]);
-  rig.walls.set_node_position(id, Vec3{{0, 0, x0[2]}} + (r_next + (x0[2] - z_next)) * e);
-  const ServoSettings sv = servo_settings();
-  for (std::size_t t : triangles_at(rig.mesh, ln)) {
-    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
-    l.normal_force = 3.0 * sv.target_pa * rig.mesh.triangle_areas()[t];
-    l.kn_sum = 1e8;
-  }
   const std::uint64_t limited = rig.mesh.offset_limited_steps;
   rig.control(2);
   EXPECT_NEAR(dot(rig.walls.node_velocity(id), e), 0.0, 1e-9);
