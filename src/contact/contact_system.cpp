@@ -3,6 +3,7 @@
 #include "contact/pair_kernel.hpp"
 
 #include <algorithm>
+#include <thread>
 #include <chrono>
 #include <cmath>
 #include <utility>
@@ -614,7 +615,9 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
                                     bool clear) {
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
+  const std::size_t shared_chunks = stats_.shared_chunks;
   stats_ = ContactStats{};
+  stats_.shared_chunks = shared_chunks;
   stats_.rebuilds = rebuilds;
   stats_.rebuild_seconds = rebuild_seconds;
   stats_.pair_seconds = pair_seconds;
@@ -630,18 +633,24 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   const bool periodic = !pair_img_.empty();
-  auto pair_rows = [&](SlotRange rows, SlotRange own, Halo* halo, PassStats& st) {
-    auto with = [&]<bool Periodic>() {
+  // out: the pairs of a chunk taken from another thread, evaluated into `out` (not applied).
+  auto pair_rows = [&](SlotRange rows, SlotRange own, Halo* halo, PassStats& st, StolenList* out = nullptr) {
+    auto with = [&]<bool Periodic, bool Deferred>() {
       if (rolling) {
-        if (damping) particle_rows<true, true, Periodic>(particles, ctx.dt, rows, own, halo, st);
-        else particle_rows<true, false, Periodic>(particles, ctx.dt, rows, own, halo, st);
+        if (damping) particle_rows<true, true, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
+        else particle_rows<true, false, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
       } else {
-        if (damping) particle_rows<false, true, Periodic>(particles, ctx.dt, rows, own, halo, st);
-        else particle_rows<false, false, Periodic>(particles, ctx.dt, rows, own, halo, st);
+        if (damping) particle_rows<false, true, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
+        else particle_rows<false, false, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
       }
     };
-    if (periodic) with.template operator()<true>();
-    else with.template operator()<false>();
+    if (out) {
+      if (periodic) with.template operator()<true, true>();
+      else with.template operator()<false, true>();
+    } else {
+      if (periodic) with.template operator()<true, false>();
+      else with.template operator()<false, false>();
+    }
   };
   // The rows of `own`, a block of kFusedRows at a time: its pairs, then its wall contacts, while
   // the block's particles are still in cache (after the whole particle pass they were not: the
@@ -687,6 +696,20 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     h.touched.assign(n / Halo::kChunk + 1, 0);
   }
   std::vector<PassStats> pp(static_cast<std::size_t>(nt)), wp(static_cast<std::size_t>(nt));
+  // The chunks of each thread's block, all still its own.
+  const auto chunks_in = [](SlotRange r) { return (r.size() + kChunkRows - 1) / kChunkRows; };
+  if (shares_.size() != static_cast<std::size_t>(nt)) shares_ = std::vector<Share>(static_cast<std::size_t>(nt));
+  if (stolen_.size() < static_cast<std::size_t>(nt)) stolen_.resize(static_cast<std::size_t>(nt));
+  std::size_t total_chunks = 0;
+  for (int t = 0; t < nt; ++t) {
+    Share& sh = shares_[static_cast<std::size_t>(t)];
+    const std::uint64_t count = chunks_in(block(t, n, nt));
+    sh.range.store(count << 32, std::memory_order_relaxed);
+    sh.first_chunk = total_chunks;
+    total_chunks += count;
+  }
+  if (chunks_.size() < total_chunks) chunks_ = std::vector<Chunk>(total_chunks);
+  const std::uint64_t epoch = ++epoch_;
   int team = 1;
   FLEXDEM_OMP(parallel num_threads(nt))
   {
@@ -702,8 +725,73 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
       buf.assign(walls.piece_count(), PieceLoad<Dim>{});
       loads = buf.data();
     }
-    all_rows(own, &halo_[static_cast<std::size_t>(t)], loads, pp[static_cast<std::size_t>(t)],
-             wp[static_cast<std::size_t>(t)], t == 0);
+    Halo* halo = &halo_[static_cast<std::size_t>(t)];
+    PassStats& my_pp = pp[static_cast<std::size_t>(t)];
+    PassStats& my_wp = wp[static_cast<std::size_t>(t)];
+    if (m != nt) {  // a smaller team than asked for: the blocks as they fall
+      all_rows(own, halo, loads, my_pp, my_wp, t == 0);
+    } else {
+      auto rows_of = [&](int u, std::size_t c) {
+        const SlotRange b = block(u, n, m);
+        return SlotRange{b.first + c * kChunkRows, std::min(b.last, b.first + (c + 1) * kChunkRows)};
+      };
+      std::size_t w = static_cast<std::size_t>(
+          std::lower_bound(wall_rows_.begin(), wall_rows_.end(), own.first,
+                           [](const WallRow& r, std::size_t slot) { return r.slot < slot; }) -
+          wall_rows_.begin());
+      auto walls_of = [&](SlotRange rows) {  // a chunk's wall contacts, after its pairs
+        std::size_t w_end = w;
+        while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
+        if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
+        w = w_end;
+      };
+      // My chunks from the front, while no other thread has taken them from the back.
+      if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
+      Share& mine = shares_[static_cast<std::size_t>(t)];
+      const std::size_t my_count = chunks_in(own);
+      std::size_t c = 0;
+      for (;; ++c) {
+        std::uint64_t r = mine.range.load(std::memory_order_relaxed);
+        do {
+          if ((r & 0xffffffffu) >= (r >> 32)) break;
+        } while (!mine.range.compare_exchange_weak(r, r + 1, std::memory_order_acq_rel, std::memory_order_relaxed));
+        if ((r & 0xffffffffu) >= (r >> 32)) break;
+        const SlotRange rows = rows_of(t, c);
+        const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+        pair_rows(rows, own, halo, my_pp);
+        if (t == 0) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        walls_of(rows);
+      }
+      // The rest were taken: their forces applied here, in order, as they become ready.
+      for (; c < my_count; ++c) {
+        Chunk& ch = chunks_[mine.first_chunk + c];
+        for (int spins = 0; ch.ready.load(std::memory_order_acquire) != epoch; ++spins) spin_wait(spins);
+        apply_stolen(particles, ch.head, own, halo);
+        walls_of(rows_of(t, c));
+      }
+      // Then the others' chunks, from the back of their blocks.
+      StolenPool& pool = stolen_[static_cast<std::size_t>(t)];
+      pool.used = 0;
+      for (int d = 1; d < m; ++d) {
+        const int u = (t + d) % m;
+        Share& theirs = shares_[static_cast<std::size_t>(u)];
+        for (;;) {
+          std::uint64_t r = theirs.range.load(std::memory_order_relaxed);
+          do {
+            if ((r & 0xffffffffu) >= (r >> 32)) break;
+          } while (!theirs.range.compare_exchange_weak(r, r - (std::uint64_t{1} << 32), std::memory_order_acq_rel,
+                                                       std::memory_order_relaxed));
+          if ((r & 0xffffffffu) >= (r >> 32)) break;
+          const std::size_t taken = (r >> 32) - 1;
+          StolenList list{&pool};
+          pair_rows(rows_of(u, taken), block(u, n, m), nullptr, my_pp, &list);
+          Chunk& ch = chunks_[theirs.first_chunk + taken];
+          ch.head = list.head;
+          ch.ready.store(epoch, std::memory_order_release);
+          ++my_pp.shared_chunks;
+        }
+      }
+    }
     FLEXDEM_OMP(barrier)
     // Halo contributions to my slots, in thread order; the buffers are left zero.
     for (int u = 0; u < m; ++u) {
@@ -733,6 +821,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     stats_.particle_contacts += a.contacts;
     stats_.wall_contacts += b.contacts;
     stats_.sliding += a.sliding + b.sliding;
+    stats_.shared_chunks += a.shared_chunks;
   }
 }
 
@@ -754,6 +843,29 @@ struct PairBatch {
   alignas(64) double normal_force[B];
   bool sliding[B];
 };
+
+/// Entry k of a batch of evaluated pairs (PairBatch, StolenBatch) added to its owner row i and
+/// its partner j: directly when j is in `own` or there is no halo (HF null), else to the halo
+/// (its chunk of Chunk slots flagged).
+template <std::size_t Chunk, int Dim, class Batch>
+[[gnu::always_inline]] inline void add_pair(const Batch& b, int k, Vec<Dim>* F, Rot<Dim>* M, Vec<Dim>* HF,
+                                            Rot<Dim>* HM, std::uint8_t* touched, SlotRange own) {
+  const std::uint32_t i = b.i[k], j = b.j[k];
+  Vec<Dim> f;
+  Rot<Dim> mi, mj;
+  for (int c = 0; c < Dim; ++c) f[c] = b.force[c][k];
+  for (int c = 0; c < kRotDim<Dim>; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
+  F[i] += f;
+  M[i] += mi;
+  if (!HF || (j >= own.first && j < own.last)) {
+    F[j] -= f;
+    M[j] += mj;
+  } else {
+    HF[j] -= f;
+    HM[j] += mj;
+    touched[j / Chunk] = 1;
+  }
+}
 
 /// Evaluates batch entries [k, k + lanes<T>) in the lanes of T.
 template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
@@ -807,9 +919,9 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 }  // namespace
 
 template <int Dim>
-template <bool Rolling, bool Damping, bool Periodic>
+template <bool Rolling, bool Damping, bool Periodic, bool Deferred>
 void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own,
-                                       Halo* halo, PassStats& st) {
+                                       Halo* halo, PassStats& st, StolenList* out) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
   constexpr std::uint32_t kLookahead = 32;
   static_assert(B % W == 0);
@@ -844,33 +956,35 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     // 3D: the partners' force and moment lines, read and written after the kernel, fetched
     // while it runs (at 221k spheres they came from memory: the step took 14% less with this
     // loop; in 2D at 13k disks, all in cache, it cost 2%).
-    if constexpr (Dim == 3)
+    if constexpr (Dim == 3 && !Deferred)
       for (int k = 0; k < count; ++k) {
         const std::uint32_t j = pj[b.e[k]];
         __builtin_prefetch(&F[j], 1);
         __builtin_prefetch(&M[j], 1);
       }
-    int k = 0;
-    for (; k + W <= count; k += W)
+    // The last few entries in full lanes too, padded with copies of the last one (results
+    // unused): every lane does the scalar law's operations, so this changes no bit.
+    for (int k = count; k % W != 0; ++k) b.e[k] = b.e[count - 1];
+    for (int k = 0; k < count; k += W)
       evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
-    for (; k < count; ++k)
-      evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
-    for (k = 0; k < count; ++k) {
-      const std::uint32_t i = b.i[k], j = b.j[k], e = b.e[k];
-      V f;
-      R mi, mj;
-      for (int c = 0; c < Dim; ++c) f[c] = b.force[c][k];
-      for (int c = 0; c < RD; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
-      F[i] += f;
-      M[i] += mi;
-      if (!HF || (j >= own.first && j < own.last)) {
-        F[j] -= f;
-        M[j] += mj;
-      } else {
-        HF[j] -= f;
-        HM[j] += mj;
-        touched[j / Halo::kChunk] = 1;
+    if constexpr (Deferred) {
+      if (count > 0) {
+        StolenBatch* sb = out->append();
+        sb->count = count;
+        const auto n = static_cast<std::size_t>(count);
+        std::copy_n(b.i, n, sb->i);
+        std::copy_n(b.j, n, sb->j);
+        for (int c = 0; c < Dim; ++c) std::copy_n(b.force[c], n, sb->force[c]);
+        for (int c = 0; c < RD; ++c) {
+          std::copy_n(b.moment_i[c], n, sb->moment_i[c]);
+          std::copy_n(b.moment_j[c], n, sb->moment_j[c]);
+        }
       }
+    }
+    int k;
+    for (k = 0; k < count; ++k) {
+      const std::uint32_t e = b.e[k];
+      if constexpr (!Deferred) add_pair<Halo::kChunk>(b, k, F, M, HF, HM, touched, own);
       for (int c = 0; c < Dim; ++c) shear[e][c] = b.shear[c][k];
       if constexpr (Rolling)
         for (int c = 0; c < RD; ++c) roll[e][c] = b.rolling[c][k];
@@ -916,6 +1030,25 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   }
   flush(count, gone);
   st = s;
+}
+
+template <int Dim>
+void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* b, SlotRange own, Halo* halo) {
+  V* F = P.force.data();
+  R* M = P.moment.data();
+  for (; b; b = b->next) {
+    // What the loop writes and reads next: the partners' lines, the next batch (written by
+    // the thread that evaluated it).
+    for (int k = 0; k < b->count; ++k) {
+      __builtin_prefetch(&F[b->j[k]], 1);
+      __builtin_prefetch(&M[b->j[k]], 1);
+    }
+    if (b->next)
+      for (std::size_t off = 0; off < sizeof(StolenBatch); off += 64)
+        __builtin_prefetch(reinterpret_cast<const char*>(b->next) + off);
+    for (int k = 0; k < b->count; ++k)  // particle_rows's order and operations
+      add_pair<Halo::kChunk>(*b, k, F, M, halo->force.data(), halo->moment.data(), halo->touched.data(), own);
+  }
 }
 
 template <int Dim>

@@ -12,12 +12,19 @@
 // A thread evaluates the pairs its rows own and the wall contacts of its rows;
 // forces on its own slots are added directly, on other slots into its halo
 // buffer, which the owner of those slots adds after a barrier, in thread order;
-// wall loads go to per-thread buffers summed in thread order. No atomics, and a
-// run depends on the thread count only (the lists themselves do not depend on it).
+// wall loads go to per-thread buffers summed in thread order. A thread done with
+// its block early takes chunks of rows from the end of another's and evaluates
+// their pairs (the kernel, the history); the owner still applies every force to
+// the slots, in the order of its rows. So whichever thread evaluated a pair, the
+// sums are the same: a run depends on the thread count only (the lists themselves
+// do not depend on it), and the faster core takes more of the work.
 // The pair pass evaluates its touching pairs simd::kWidth at a time
 // (pair_kernel.hpp), every lane bit-identical to the scalar law.
 #include <array>
+#include <atomic>
+#include <chrono>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -64,6 +71,8 @@ struct ContactStats {
   double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting included)
   double pair_seconds = 0.0;           // [s] wall-clock time of the particle pairs in the force passes
                                        //     since the start (thread 0's rows when threaded)
+  std::size_t shared_chunks = 0;       // chunks of rows whose pairs a thread other than their owner
+                                       //     evaluated, since the start (threaded passes)
 };
 
 template <int Dim>
@@ -104,6 +113,9 @@ class ContactSystem {
   /// Threads of the force passes and the displacement check (0: the OpenMP default). The
   /// result depends on the count only: reruns with the same count are bit-identical.
   void set_threads(int threads) { threads_ = threads; }
+  /// Tests: `thread` sleeps this long at the start of every threaded force pass, so that the
+  /// others take its chunks (a run must not change by a bit).
+  void delay_thread_for_testing(int thread, std::chrono::microseconds delay) { test_delay_ = {thread, delay}; }
   int threads() const { return threads_; }
   /// The last pass's counts (contact_force_sum computed on first use after a pass).
   const ContactStats& stats() const;
@@ -153,6 +165,7 @@ class ContactSystem {
   /// What one thread of a force pass counted.
   struct PassStats {
     std::size_t contacts = 0, sliding = 0;
+    std::size_t shared_chunks = 0;  // chunks of another thread's rows evaluated
   };
   /// One thread's share of the particle pass: its rows, forces on its own slots written
   /// directly, on other slots into its buffer (halo, combined afterwards in thread order).
@@ -163,14 +176,67 @@ class ContactSystem {
     std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass
   };
 
+  /// Work sharing of a threaded pass. A thread's block is cut into chunks of kChunkRows rows;
+  /// the owner takes them from the front, a thread done with its own from the back of
+  /// another's (`range`: front in the low 32 bits, back in the high 32, one atomic word).
+  static constexpr std::size_t kChunkRows = 128;
+  struct alignas(64) Share {
+    std::atomic<std::uint64_t> range{0};
+    std::size_t first_chunk = 0;  // index of its first chunk in chunks_
+  };
+  /// Touching pairs of a chunk evaluated by another thread than its owner: what the owner
+  /// adds to the forces and moments (in pair order; history and counts are written by the
+  /// thread that evaluated them).
+  struct StolenBatch {
+    static constexpr int B = 64;
+    int count = 0;
+    std::uint32_t i[B], j[B];
+    alignas(64) double force[Dim][B];
+    alignas(64) double moment_i[kRotDim<Dim>][B];
+    alignas(64) double moment_j[kRotDim<Dim>][B];
+    StolenBatch* next = nullptr;
+  };
+  /// One thread's batches for the chunks it took (reused from pass to pass; the objects
+  /// never move, so the owner reads them through their pointers while more are added).
+  struct StolenPool {
+    std::vector<std::unique_ptr<StolenBatch>> batches;
+    std::size_t used = 0;
+    StolenBatch* take() {
+      if (used == batches.size()) batches.push_back(std::make_unique<StolenBatch>());
+      StolenBatch* b = batches[used++].get();
+      b->next = nullptr;
+      return b;
+    }
+  };
+  /// Where a taken chunk's batches go.
+  struct StolenList {
+    StolenPool* pool = nullptr;
+    StolenBatch *head = nullptr, *tail = nullptr;
+    StolenBatch* append() {
+      StolenBatch* b = pool->take();
+      (tail ? tail->next : head) = b;
+      tail = b;
+      return b;
+    }
+  };
+  struct alignas(64) Chunk {
+    std::atomic<std::uint64_t> ready{0};  // the pass (epoch) whose batches `head` holds
+    StolenBatch* head = nullptr;
+  };
+
   ContactHistory<Dim> pair_history(std::size_t e) const { return {pair_shear_[e], pair_roll_[e]}; }
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
   void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
   void sort_slots(ParticleStore<Dim>& particles);
   static constexpr std::size_t kFusedRows = 512;  // rows per block of the pair and wall passes (force_pass)
   /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.
-  template <bool Rolling, bool Damping, bool Periodic>
-  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own, Halo* halo, PassStats& st);
+  /// Deferred: the forces and moments are not applied but stored in `out`, for the owner of
+  /// the rows to apply with apply_stolen().
+  template <bool Rolling, bool Damping, bool Periodic, bool Deferred>
+  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own, Halo* halo, PassStats& st,
+                     StolenList* out);
+  /// The forces and moments of a chunk's stored batches, added as particle_rows would have.
+  static void apply_stolen(ParticleStore<Dim>& P, const StolenBatch* b, SlotRange own, Halo* halo);
   /// The wall contacts of wall_rows_[rows.first, rows.last).
   void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
                  PassStats& st);
@@ -275,6 +341,11 @@ class ContactSystem {
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
   std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;
+  std::vector<Share> shares_;        // per thread
+  std::vector<Chunk> chunks_;        // every thread's chunks, block after block
+  std::vector<StolenPool> stolen_;   // per thread
+  std::uint64_t epoch_ = 0;          // force passes so far (Chunk::ready)
+  std::pair<int, std::chrono::microseconds> test_delay_{-1, {}};
 
   Saved restored_;
   bool has_restored_ = false;

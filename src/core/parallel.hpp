@@ -8,6 +8,7 @@
 // bit-identical to a rerun with the same thread count.
 #include <algorithm>
 #include <cstddef>
+#include <thread>
 
 #if defined(_OPENMP)
 #include <omp.h>
@@ -53,6 +54,15 @@ struct SlotRange {
 inline SlotRange block(int k, std::size_t n, int blocks) {
   const auto b = static_cast<std::size_t>(blocks), kk = static_cast<std::size_t>(k);
   return {n * kk / b, n * (kk + 1) / b};
+}
+
+/// One turn of a wait for another thread: a pause, and after a while a yield (the thread
+/// waited for may not be running).
+inline void spin_wait(int spins) {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#endif
+  if (spins > 4096) std::this_thread::yield();
 }
 
 /// Below this many items a loop runs on one thread: a fork/join costs a few microseconds.

@@ -3,6 +3,7 @@
 // (kParallelMin slots) and sees many rebuilds, hence spatial sorts.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -18,20 +19,23 @@ struct Run {
   std::vector<ParticleId> id;
   std::vector<double> state;  // positions, velocities and spins by identity
   double side = 0.0;
-  std::size_t rebuilds = 0, contacts = 0;
+  std::size_t rebuilds = 0, contacts = 0, shared_chunks = 0;
   double force_sum = 0.0;
 };
 
 /// A cloud squeezed between approaching platens inside a box, with rolling resistance and
 /// local damping, so that every pass (pairs, walls, integrator, broad phase) has work.
+/// delayed: this thread sleeps at the start of every force pass (-1: none), so that the other
+/// takes its rows.
 template <int Dim>
-Run squeeze(int threads, std::size_t steps) {
+Run squeeze(int threads, std::size_t steps, int delayed = -1) {
   SimulationSettings<Dim> s;
   s.contact.particle = ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3, .rolling_friction = 0.31};
   s.contact.wall = {ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3}};
   s.motion.local_damping = 0.3;
   s.threads = threads;
   Simulation<Dim> sim(s);
+  if (delayed >= 0) sim.contacts().delay_thread_for_testing(delayed, std::chrono::microseconds(1500));
   const std::size_t n = kParallelMin + 200;
   const double side = Dim == 2 ? 1.9 : 0.47;
   Region<Dim> box;
@@ -70,6 +74,7 @@ Run squeeze(int threads, std::size_t steps) {
   r.rebuilds = sim.contacts().stats().rebuilds;
   r.contacts = sim.contacts().stats().particle_contacts + sim.contacts().stats().wall_contacts;
   r.force_sum = sim.contacts().stats().contact_force_sum;
+  r.shared_chunks = sim.contacts().stats().shared_chunks;
   return r;
 }
 
@@ -85,6 +90,27 @@ void two_threads_rerun_bit_identical() {
 }
 TEST(Threads, TwoThreadsRerunBitIdentical2D) { two_threads_rerun_bit_identical<2>(); }
 TEST(Threads, TwoThreadsRerunBitIdentical3D) { two_threads_rerun_bit_identical<3>(); }
+
+/// A thread done early evaluates chunks of the other's rows; the owner still applies their
+/// forces in the order of its rows, so the run is the same to the bit whichever thread
+/// evaluated what. One thread or the other is held back at every pass, so that the other
+/// takes most of its chunks (fails if a taken chunk's forces are applied by the thread that
+/// took it, out of the owner's order, or not at all).
+template <int Dim>
+void chunks_taken_by_the_other_thread_change_no_bit() {
+  const Run a = squeeze<Dim>(2, 120);
+  for (int delayed : {0, 1}) {
+    const Run b = squeeze<Dim>(2, 120, delayed);
+    EXPECT_GT(b.shared_chunks, 120u * 2) << "delayed thread " << delayed;
+    ASSERT_EQ(a.state.size(), b.state.size());
+    EXPECT_EQ(a.id, b.id);
+    EXPECT_EQ(std::memcmp(a.state.data(), b.state.data(), a.state.size() * sizeof(double)), 0)
+        << "delayed thread " << delayed;
+    EXPECT_EQ(std::memcmp(&a.force_sum, &b.force_sum, sizeof(double)), 0);
+  }
+}
+TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit2D) { chunks_taken_by_the_other_thread_change_no_bit<2>(); }
+TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit3D) { chunks_taken_by_the_other_thread_change_no_bit<3>(); }
 
 template <int Dim>
 void one_and_two_threads_agree() {
