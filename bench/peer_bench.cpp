@@ -164,12 +164,23 @@ int run(const Options& o) {
   sim.initialize();
   sim.run(o.warmup);
   const std::uint64_t rebuilds0 = sim.contacts().stats().rebuilds;
+  const std::size_t shared0 = sim.contacts().stats().shared_chunks;
+  const double pairs0 = sim.contacts().stats().pair_seconds;
+  const Profile profile0 = sim.profile();
   const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   sim.run(o.steps);
   const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double cpu = cpu_seconds() - c0;
   const std::uint64_t rebuilds = sim.contacts().stats().rebuilds - rebuilds0;
+  const double shared_per_step =
+      static_cast<double>(sim.contacts().stats().shared_chunks - shared0) / static_cast<double>(o.steps);
+  const double pair_sec = sim.contacts().stats().pair_seconds - pairs0;
+  std::string stages;
+  for (std::size_t k = 0; k < kStageNames.size(); ++k) {
+    const auto st = static_cast<Stage>(k);
+    stages += fmt::format(" {}_seconds={:.4g}", kStageNames[k], sim.profile().seconds(st) - profile0.seconds(st));
+  }
   // The forces at the final positions (LAMMPS's thermo output at the last step).
   const StepContext ctx{.dt = sim.dt(), .index = sim.step_index(), .time = sim.time()};
   sim.contacts().refresh(sim.particles(), sim.walls());
@@ -185,10 +196,11 @@ int run(const Options& o) {
   const double peak_bytes = 1024.0 * static_cast<double>(usage.ru_maxrss);
   const double n = static_cast<double>(rows.size());
   fmt::print("rate={:.6g} seconds={:.6g} cpu_share={:.4f} mean_stress={:.9g} coordination={:.4f} rebuilds={} "
-             "particles={} steps={} ns_per_particle_step={:.4g} peak_bytes_per_particle={:.1f}\n",
+             "particles={} steps={} ns_per_particle_step={:.4g} peak_bytes_per_particle={:.1f} "
+             "pair_seconds_thread0={:.4g} shared_chunks_per_step={:.2f}{}\n",
              n * static_cast<double>(o.steps) / sec, sec, cpu / (sec * o.threads), trace / (Dim * volume),
              2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n, rebuilds, rows.size(), o.steps,
-             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n);
+             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n, pair_sec, shared_per_step, stages);
   return 0;
 }
 
