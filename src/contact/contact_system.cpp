@@ -123,11 +123,30 @@ bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, cons
   const double* r = particles.radius.data();
   const double* r0 = radius_at_build_.data();
   double d2max = 0.0, grown = 0.0;
+  auto check = [&](SlotRange items, double& d2, double& g) {
+    for (std::size_t i = items.first; i < items.last; ++i) {
+      d2 = std::max(d2, norm2(x[i] - x0[i]));
+      g = std::max(g, r[i] - r0[i]);
+    }
+  };
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
-  FLEXDEM_OMP(parallel for schedule(static) num_threads(nt) reduction(max : d2max, grown) if (nt > 1))
-  for (std::size_t i = 0; i < n; ++i) {
-    d2max = std::max(d2max, norm2(x[i] - x0[i]));
-    grown = std::max(grown, r[i] - r0[i]);
+  if (nt <= 1) {
+    check(SlotRange{0, n}, d2max, grown);
+  } else {
+    // Maxima: the same whichever thread checked which slots, so the blocks are shared out.
+    ChunkShares& shares = check_shares_;
+    shares.reset(n, nt, 2048);
+    FLEXDEM_OMP(parallel num_threads(nt) reduction(max : d2max, grown))
+    {
+      const int t = thread_index(), m = team_size();
+      if (m != nt) {
+        check(block(t, n, m), d2max, grown);
+      } else {
+        for (std::size_t c; shares.take_front(t, c);) check(shares.items(t, c), d2max, grown);
+        for (int d = 1; d < m; ++d)
+          for (std::size_t c; shares.take_back((t + d) % m, c);) check(shares.items((t + d) % m, c), d2max, grown);
+      }
+    }
   }
   const double dmax = std::sqrt(d2max) + grown;
   return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
@@ -697,18 +716,9 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   }
   std::vector<PassStats> pp(static_cast<std::size_t>(nt)), wp(static_cast<std::size_t>(nt));
   // The chunks of each thread's block, all still its own.
-  const auto chunks_in = [](SlotRange r) { return (r.size() + kChunkRows - 1) / kChunkRows; };
-  if (shares_.size() != static_cast<std::size_t>(nt)) shares_ = std::vector<Share>(static_cast<std::size_t>(nt));
+  shares_.reset(n, nt, kChunkRows);
   if (stolen_.size() < static_cast<std::size_t>(nt)) stolen_.resize(static_cast<std::size_t>(nt));
-  std::size_t total_chunks = 0;
-  for (int t = 0; t < nt; ++t) {
-    Share& sh = shares_[static_cast<std::size_t>(t)];
-    const std::uint64_t count = chunks_in(block(t, n, nt));
-    sh.range.store(count << 32, std::memory_order_relaxed);
-    sh.first_chunk = total_chunks;
-    total_chunks += count;
-  }
-  if (chunks_.size() < total_chunks) chunks_ = std::vector<Chunk>(total_chunks);
+  if (chunks_.size() < shares_.total_chunks()) chunks_ = std::vector<Chunk>(shares_.total_chunks());
   const std::uint64_t epoch = ++epoch_;
   int team = 1;
   FLEXDEM_OMP(parallel num_threads(nt))
@@ -731,10 +741,6 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     if (m != nt) {  // a smaller team than asked for: the blocks as they fall
       all_rows(own, halo, loads, my_pp, my_wp, t == 0);
     } else {
-      auto rows_of = [&](int u, std::size_t c) {
-        const SlotRange b = block(u, n, m);
-        return SlotRange{b.first + c * kChunkRows, std::min(b.last, b.first + (c + 1) * kChunkRows)};
-      };
       std::size_t w = static_cast<std::size_t>(
           std::lower_bound(wall_rows_.begin(), wall_rows_.end(), own.first,
                            [](const WallRow& r, std::size_t slot) { return r.slot < slot; }) -
@@ -747,45 +753,30 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
       };
       // My chunks from the front, while no other thread has taken them from the back.
       if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
-      Share& mine = shares_[static_cast<std::size_t>(t)];
-      const std::size_t my_count = chunks_in(own);
-      std::size_t c = 0;
-      for (;; ++c) {
-        std::uint64_t r = mine.range.load(std::memory_order_relaxed);
-        do {
-          if ((r & 0xffffffffu) >= (r >> 32)) break;
-        } while (!mine.range.compare_exchange_weak(r, r + 1, std::memory_order_acq_rel, std::memory_order_relaxed));
-        if ((r & 0xffffffffu) >= (r >> 32)) break;
-        const SlotRange rows = rows_of(t, c);
+      std::size_t c = 0;  // my chunks are taken in order: the c-th from the front is chunk c
+      for (std::size_t taken; shares_.take_front(t, taken); ++c) {
+        const SlotRange rows = shares_.items(t, c);
         const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
         pair_rows(rows, own, halo, my_pp);
         if (t == 0) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         walls_of(rows);
       }
       // The rest were taken: their forces applied here, in order, as they become ready.
-      for (; c < my_count; ++c) {
-        Chunk& ch = chunks_[mine.first_chunk + c];
+      for (; c < shares_.chunks(t); ++c) {
+        Chunk& ch = chunks_[shares_.index(t, c)];
         for (int spins = 0; ch.ready.load(std::memory_order_acquire) != epoch; ++spins) spin_wait(spins);
         apply_stolen(particles, ch.head, own, halo);
-        walls_of(rows_of(t, c));
+        walls_of(shares_.items(t, c));
       }
       // Then the others' chunks, from the back of their blocks.
       StolenPool& pool = stolen_[static_cast<std::size_t>(t)];
       pool.used = 0;
       for (int d = 1; d < m; ++d) {
         const int u = (t + d) % m;
-        Share& theirs = shares_[static_cast<std::size_t>(u)];
-        for (;;) {
-          std::uint64_t r = theirs.range.load(std::memory_order_relaxed);
-          do {
-            if ((r & 0xffffffffu) >= (r >> 32)) break;
-          } while (!theirs.range.compare_exchange_weak(r, r - (std::uint64_t{1} << 32), std::memory_order_acq_rel,
-                                                       std::memory_order_relaxed));
-          if ((r & 0xffffffffu) >= (r >> 32)) break;
-          const std::size_t taken = (r >> 32) - 1;
+        for (std::size_t taken; shares_.take_back(u, taken);) {
           StolenList list{&pool};
-          pair_rows(rows_of(u, taken), block(u, n, m), nullptr, my_pp, &list);
-          Chunk& ch = chunks_[theirs.first_chunk + taken];
+          pair_rows(shares_.items(u, taken), block(u, n, m), nullptr, my_pp, &list);
+          Chunk& ch = chunks_[shares_.index(u, taken)];
           ch.head = list.head;
           ch.ready.store(epoch, std::memory_order_release);
           ++my_pp.shared_chunks;

@@ -176,14 +176,8 @@ class ContactSystem {
     std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass
   };
 
-  /// Work sharing of a threaded pass. A thread's block is cut into chunks of kChunkRows rows;
-  /// the owner takes them from the front, a thread done with its own from the back of
-  /// another's (`range`: front in the low 32 bits, back in the high 32, one atomic word).
+  /// Work sharing of a threaded pass (ChunkShares): chunks of kChunkRows rows.
   static constexpr std::size_t kChunkRows = 128;
-  struct alignas(64) Share {
-    std::atomic<std::uint64_t> range{0};
-    std::size_t first_chunk = 0;  // index of its first chunk in chunks_
-  };
   /// Touching pairs of a chunk evaluated by another thread than its owner: what the owner
   /// adds to the forces and moments (in pair order; history and counts are written by the
   /// thread that evaluated them).
@@ -341,8 +335,9 @@ class ContactSystem {
   // Per-thread scratch of the force passes (kept zero between passes).
   std::vector<Halo> halo_;
   std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;
-  std::vector<Share> shares_;        // per thread
-  std::vector<Chunk> chunks_;        // every thread's chunks, block after block
+  ChunkShares shares_;
+  mutable ChunkShares check_shares_;  // needs_rebuild()'s
+  std::vector<Chunk> chunks_;        // every thread's chunks, block after block (ChunkShares::index)
   std::vector<StolenPool> stolen_;   // per thread
   std::uint64_t epoch_ = 0;          // force passes so far (Chunk::ready)
   std::pair<int, std::chrono::microseconds> test_delay_{-1, {}};

@@ -7,8 +7,11 @@
 // buffer, and buffers are combined in block order. A run is therefore
 // bit-identical to a rerun with the same thread count.
 #include <algorithm>
+#include <atomic>
 #include <cstddef>
+#include <cstdint>
 #include <thread>
+#include <vector>
 
 #if defined(_OPENMP)
 #include <omp.h>
@@ -64,6 +67,65 @@ inline void spin_wait(int spins) {
 #endif
   if (spins > 4096) std::this_thread::yield();
 }
+
+/// Work sharing among a team's blocks that changes nothing computed: block t of `blocks`
+/// equal blocks of [0, n) is cut into chunks of `chunk` items; its owner takes them from the
+/// front (take_front), a thread done with its own from the back of another's (take_back).
+/// Every chunk is taken exactly once (one atomic word per block: front and back). For loops
+/// whose items are independent, or whose results the caller puts together in a fixed order.
+class ChunkShares {
+ public:
+  /// Serial, before the team starts.
+  void reset(std::size_t n, int blocks, std::size_t chunk) {
+    if (shares_.size() != static_cast<std::size_t>(blocks)) shares_ = std::vector<Share>(static_cast<std::size_t>(blocks));
+    n_ = n;
+    chunk_ = chunk;
+    std::size_t first = 0;
+    for (int t = 0; t < blocks; ++t) {
+      Share& s = shares_[static_cast<std::size_t>(t)];
+      s.count = (block(t, n, blocks).size() + chunk - 1) / chunk;
+      s.first_chunk = first;
+      first += s.count;
+      s.range.store(std::uint64_t{s.count} << 32, std::memory_order_relaxed);
+    }
+    total_ = first;
+  }
+  int blocks() const { return static_cast<int>(shares_.size()); }
+  std::size_t chunks(int t) const { return shares_[static_cast<std::size_t>(t)].count; }
+  std::size_t total_chunks() const { return total_; }
+  /// Index of chunk c of block t among all blocks' chunks (block after block).
+  std::size_t index(int t, std::size_t c) const { return shares_[static_cast<std::size_t>(t)].first_chunk + c; }
+  /// The items of chunk c of block t.
+  SlotRange items(int t, std::size_t c) const {
+    const SlotRange b = block(t, n_, blocks());
+    return {b.first + c * chunk_, std::min(b.last, b.first + (c + 1) * chunk_)};
+  }
+  /// The next chunk of block t from the front; false once the rest has been taken.
+  bool take_front(int t, std::size_t& c) { return take(t, c, true); }
+  /// A chunk of block t from the back; false once none is left.
+  bool take_back(int t, std::size_t& c) { return take(t, c, false); }
+
+ private:
+  struct alignas(64) Share {
+    std::atomic<std::uint64_t> range{0};  // front in the low 32 bits, back in the high 32
+    std::size_t first_chunk = 0, count = 0;
+  };
+  bool take(int t, std::size_t& c, bool front) {
+    std::atomic<std::uint64_t>& range = shares_[static_cast<std::size_t>(t)].range;
+    std::uint64_t r = range.load(std::memory_order_relaxed);
+    for (;;) {
+      const std::uint64_t f = r & 0xffffffffu, b = r >> 32;
+      if (f >= b) return false;
+      const std::uint64_t next = front ? r + 1 : r - (std::uint64_t{1} << 32);
+      if (range.compare_exchange_weak(r, next, std::memory_order_acq_rel, std::memory_order_relaxed)) {
+        c = static_cast<std::size_t>(front ? f : b - 1);
+        return true;
+      }
+    }
+  }
+  std::vector<Share> shares_;
+  std::size_t n_ = 0, chunk_ = 1, total_ = 0;
+};
 
 /// Below this many items a loop runs on one thread: a fork/join costs a few microseconds.
 inline constexpr std::size_t kParallelMin = 2048;

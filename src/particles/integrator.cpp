@@ -127,9 +127,26 @@ void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, 
     advance_range(p, s, dt, SlotRange{0, n});
     return;
   }
-  // Each particle on its own: the result does not depend on the thread count.
+  // Each particle on its own: the result does not depend on the thread count, nor on which
+  // thread moved which particle. So the blocks are shared out (ChunkShares): a thread done with
+  // its own block early moves chunks from the back of another's (the vCPUs of the project's
+  // machine run at unequal speeds at times: in a 2D run one moved its half in 0.13 s, the other
+  // in 0.08 s).
+  static thread_local ChunkShares mine;  // the calling thread's: simulations on other threads have theirs
+  ChunkShares& shares = mine;            // (the team's threads use this one, not their own)
+  constexpr std::size_t kChunk = 512;
+  shares.reset(n, nt, kChunk);
   FLEXDEM_OMP(parallel num_threads(nt))
-  advance_range(p, s, dt, block(thread_index(), n, team_size()));
+  {
+    const int t = thread_index(), m = team_size();
+    if (m != nt) {  // a smaller team than asked for: the blocks as they fall
+      advance_range(p, s, dt, block(t, n, m));
+    } else {
+      for (std::size_t c; shares.take_front(t, c);) advance_range(p, s, dt, shares.items(t, c));
+      for (int d = 1; d < m; ++d)
+        for (std::size_t c; shares.take_back((t + d) % m, c);) advance_range(p, s, dt, shares.items((t + d) % m, c));
+    }
+  }
 }
 
 template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, int);

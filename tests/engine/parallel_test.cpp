@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <thread>
 
 #include "core/parallel.hpp"
 #include "engine/simulation.hpp"
@@ -111,6 +112,44 @@ void chunks_taken_by_the_other_thread_change_no_bit() {
 }
 TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit2D) { chunks_taken_by_the_other_thread_change_no_bit<2>(); }
 TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit3D) { chunks_taken_by_the_other_thread_change_no_bit<3>(); }
+
+/// Work sharing: with the owners and the takers racing for chunks (one owner held back, so
+/// that the other takes from its back), every chunk of every block is taken exactly once and
+/// the chunks cover [0, n) without overlap; reset() makes them all available again.
+TEST(Threads, EveryChunkOfEveryBlockIsTakenExactlyOnce) {
+  const std::size_t n = 100003;
+  ChunkShares shares;
+  for (int round = 0; round < 3; ++round) {
+    shares.reset(n, 2, 97);
+    std::vector<int> taken(shares.total_chunks(), 0);
+    std::vector<std::size_t> by_other(2, 0);
+    FLEXDEM_OMP(parallel num_threads(2))
+    {
+      const int t = thread_index(), m = team_size();
+      if (t == round % 2 && m == 2) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      for (std::size_t c; shares.take_front(t, c);) taken[shares.index(t, c)] += 1;
+      for (int d = 1; d < m; ++d)
+        for (std::size_t c; shares.take_back((t + d) % m, c);) {
+          taken[shares.index((t + d) % m, c)] += 1;
+          ++by_other[static_cast<std::size_t>(t)];
+        }
+      if (m == 1)  // no OpenMP: the second block by hand
+        for (std::size_t c; shares.take_front(1, c);) taken[shares.index(1, c)] += 1;
+    }
+    for (std::size_t k = 0; k < taken.size(); ++k) ASSERT_EQ(taken[k], 1) << "chunk " << k;
+    std::vector<int> covered(n, 0);
+    for (int t = 0; t < 2; ++t)
+      for (std::size_t c = 0; c < shares.chunks(t); ++c) {
+        const SlotRange r = shares.items(t, c);
+        ASSERT_LE(r.last - r.first, 97u);
+        for (std::size_t i = r.first; i < r.last; ++i) covered[i] += 1;
+      }
+    for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(covered[i], 1) << "item " << i;
+#if defined(_OPENMP)
+    EXPECT_GT(by_other[static_cast<std::size_t>(1 - round % 2)], 0u) << "round " << round;
+#endif
+  }
+}
 
 template <int Dim>
 void one_and_two_threads_agree() {
