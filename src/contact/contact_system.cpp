@@ -892,7 +892,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
                                        Halo* halo, PassStats& st, StolenList* out) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
   constexpr std::uint32_t kLookahead = 32;
-  static_assert(B % W == 0);
+  static_assert(B % W == 0 && B == StolenBatch::B);
   const ContactParams law = settings_.particle;
   const V* x = P.position.data();
   const V* v = P.velocity.data();
