@@ -137,16 +137,7 @@ bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, cons
     ChunkShares& shares = check_shares_;
     shares.reset(n, nt, 2048);
     FLEXDEM_OMP(parallel num_threads(nt) reduction(max : d2max, grown))
-    {
-      const int t = thread_index(), m = team_size();
-      if (m != nt) {
-        check(block(t, n, m), d2max, grown);
-      } else {
-        for (std::size_t c; shares.take_front(t, c);) check(shares.items(t, c), d2max, grown);
-        for (int d = 1; d < m; ++d)
-          for (std::size_t c; shares.take_back((t + d) % m, c);) check(shares.items((t + d) % m, c), d2max, grown);
-      }
-    }
+    shares.share(thread_index(), team_size(), [&](SlotRange items) { check(items, d2max, grown); });
   }
   const double dmax = std::sqrt(d2max) + grown;
   return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
@@ -930,15 +921,11 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         __builtin_prefetch(&F[j], 1);
         __builtin_prefetch(&M[j], 1);
       }
-    // The last few entries in full lanes too, padded with copies of the last one (results
-    // unused): every lane does the scalar law's operations, so this changes no bit.
-    {
-      int k = 0;
-      for (; k + W <= count; k += W)
-        evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
-      for (; k < count; ++k)
-        evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
-    }
+    int k = 0;
+    for (; k + W <= count; k += W)
+      evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
+    for (; k < count; ++k)
+      evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
     if constexpr (Deferred) {
       if (count > 0) {
         StolenBatch* sb = out->append();
@@ -953,7 +940,6 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         }
       }
     }
-    int k;
     for (k = 0; k < count; ++k) {
       const std::uint32_t e = b.e[k];
       if constexpr (!Deferred) {  // (apply_stolen does the same; a shared helper cost rrlinear 8%)

@@ -100,6 +100,19 @@ class ChunkShares {
     const SlotRange b = block(t, n_, blocks());
     return {b.first + c * chunk_, std::min(b.last, b.first + (c + 1) * chunk_)};
   }
+  /// For loops whose items are independent (no order to keep), inside a team of m threads:
+  /// thread t calls f(items) for its own chunks, then for chunks from the back of the others'
+  /// blocks. A team smaller than blocks() takes its blocks as they fall (block t of m).
+  template <class F>
+  void share(int t, int m, F&& f) {
+    if (m != blocks()) {
+      f(block(t, n_, m));
+      return;
+    }
+    for (std::size_t c; take_front(t, c);) f(items(t, c));
+    for (int d = 1; d < m; ++d)
+      for (std::size_t c; take_back((t + d) % m, c);) f(items((t + d) % m, c));
+  }
   /// The next chunk of block t from the front; false once the rest has been taken.
   bool take_front(int t, std::size_t& c) { return take(t, c, true); }
   /// A chunk of block t from the back; false once none is left.

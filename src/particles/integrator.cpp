@@ -137,16 +137,7 @@ void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, 
   constexpr std::size_t kChunk = 512;
   shares.reset(n, nt, kChunk);
   FLEXDEM_OMP(parallel num_threads(nt))
-  {
-    const int t = thread_index(), m = team_size();
-    if (m != nt) {  // a smaller team than asked for: the blocks as they fall
-      advance_range(p, s, dt, block(t, n, m));
-    } else {
-      for (std::size_t c; shares.take_front(t, c);) advance_range(p, s, dt, shares.items(t, c));
-      for (int d = 1; d < m; ++d)
-        for (std::size_t c; shares.take_back((t + d) % m, c);) advance_range(p, s, dt, shares.items((t + d) % m, c));
-    }
-  }
+  shares.share(thread_index(), team_size(), [&](SlotRange items) { advance_range(p, s, dt, items); });
 }
 
 template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, int);
