@@ -94,8 +94,9 @@ fix integr all nve/sphere
 {run}"""
 
 
-def ensure_peers(install):
-    missing = [p for p, exe in (("lammps", "lmp"), ("liggghts", "liggghts")) if shutil.which(exe) is None]
+def ensure_peers(codes, install):
+    """The Debian packages of the peer codes asked for (`codes`), installed if missing."""
+    missing = [p for p, exe in (("lammps", "lmp"), ("liggghts", "liggghts")) if p in codes and shutil.which(exe) is None]
     if not missing:
         return
     if not install or os.geteuid() != 0:
@@ -177,7 +178,7 @@ def main():
     threads = [int(t) for t in args.threads.split(",")]
     codes = args.codes.split(",")
     if any(c in ("lammps", "liggghts") for c in codes):
-        ensure_peers(not args.no_install)
+        ensure_peers(codes, not args.no_install)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMP_WAIT_POLICY=args.wait_policy)
     global BIND

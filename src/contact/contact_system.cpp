@@ -1052,6 +1052,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     double distance = 0.0;  // signed: < 0 for a centre behind a one-sided piece
     V normal{};             // unit, from the centre towards the piece (mesh pieces)
     bool touching = false;
+    bool pending = false;  // a triangle whose closest point is an edge or a vertex: found after the others
     int owner = -1;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
     int shares = 1;   // pieces the owned contact is split among
   };
@@ -1098,6 +1099,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   };
 
   const std::uint32_t e_last = wall_rows_[rows.last - 1].last - 1;  // the call's last entry
+  constexpr double kClear = 1e-9;  // a barycentric weight this far from zero is clear of roundoff
   for (auto it = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.first),
             last = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.last);
        it != last; ++it) {
@@ -1135,7 +1137,38 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       continue;
     }
     cand.clear();
-    bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex
+    // The closest point of a mesh piece and what it gives the candidate: distance, normal,
+    // whether it touches (one-sided for triangles).
+    auto closest = [&](Candidate& c) {
+      const PieceId p = wall_piece_[c.entry];
+      const Piece<Dim>& pc = W.piece(p);
+      if constexpr (Dim == 3)
+        c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
+                                   W.node_position(pc.nodes[2]), pc.nodes);
+      else
+        c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]), pc.nodes[0],
+                                     pc.nodes[1]);
+      const double dist = std::sqrt(c.cp.distance2);
+      bool outside = false;  // the centre is outside a triangle's plane (3D)
+      if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
+      c.distance = dist;
+      c.touching = dist < r && dist > 1e-12 * r;
+      if (c.touching) c.normal = (c.cp.point - x) / dist;
+      if constexpr (Dim == 3) {
+        // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
+        // centre pushed past the face, up to one radius, is still pushed back in, so that a
+        // soft membrane under a strong force chain holds its particle instead of passing it.
+        const FacePlane& f = face_[p];
+        if (outside) {
+          c.normal = dist > 1e-12 * r ? (x - c.cp.point) / dist : f.normal;
+          c.distance = -dist;
+          c.touching = c.distance > -r;
+        } else if (f.valid && !c.touching && dist <= 1e-12 * r) {  // on the face
+          c.normal = f.normal;
+          c.touching = true;
+        }
+      }
+    };
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       if constexpr (Dim == 3) {
@@ -1170,8 +1203,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
-        double dist = 0.0;
-        bool outside = false;  // the centre is outside a triangle's plane (3D)
         if constexpr (Dim == 3) {
           const FacePlane& f = face_[p];  // this pass's plane of the triangle
           if (f.valid) {
@@ -1180,7 +1211,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             const double wb = dot(f.weight[0], x) - f.weight_offset[0];
             const double wc = dot(f.weight[1], x) - f.weight_offset[1];
             const double wa = 1.0 - wb - wc;
-            constexpr double kClear = 1e-9;
             if (wa > kClear && wb > kClear && wc > kClear) {
               // Inside or (one-sided) outside, the normal is the face's and the signed
               // distance the height's negative.
@@ -1196,36 +1226,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
               clear(e);
               continue;
             }
+            c.cp.weights = {wa, wb, wc};  // (the closest point's, once found)
+            c.pending = true;
+            continue;
           }
         }
-        const Piece<Dim>& pc = W.piece(p);
-        if constexpr (Dim == 3)
-          c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
-                                     W.node_position(pc.nodes[2]), pc.nodes);
-        else
-          c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
-                                       pc.nodes[0], pc.nodes[1]);
-        dist = std::sqrt(c.cp.distance2);
-        if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
-        c.distance = dist;
-        c.touching = dist < r && dist > 1e-12 * r;
-        if (c.touching) c.normal = (c.cp.point - x) / dist;
-        if constexpr (Dim == 3) {
-          // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
-          // centre pushed past the face, up to one radius, is still pushed back in, so that a
-          // soft membrane under a strong force chain holds its particle instead of passing it.
-          const FacePlane& f = face_[p];
-          if (outside) {
-            c.normal = dist > 1e-12 * r ? (x - c.cp.point) / dist : f.normal;
-            c.distance = -dist;
-            c.touching = c.distance > -r;
-          } else if (f.valid && !c.touching && dist <= 1e-12 * r) {  // on the face
-            c.normal = f.normal;
-            c.touching = true;
-          }
-        }
+        closest(c);
       }
-      on_feature = on_feature || (c.touching && c.cp.feature.kind != FeatureKind::Face);
     }
     // Shared edges and vertices: a face contact on a piece that holds the
     // feature wins; otherwise the feature's contact counts once, its load split.
@@ -1233,6 +1240,39 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
       return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
     };
+    if constexpr (Dim == 3) {
+      // A triangle whose plane the centre projects past one edge's line only (one weight below
+      // zero by more than roundoff, two above) is closest to that edge, at a point of it or at
+      // one of its two nodes. If a touching face contact's triangle holds the edge, the
+      // contact would be dropped below whatever the point: its closest point is not needed
+      // (the membrane's usual case: a particle on one face near its neighbour's edge).
+      auto held_by_a_face = [&](const Candidate& c) {
+        int k = -1;  // the node of the weight below zero
+        for (int q = 0; q < 3; ++q) {
+          const double w = c.cp.weights[static_cast<std::size_t>(q)];
+          if (w < -kClear) {
+            if (k >= 0) return false;
+            k = q;
+          } else if (!(w > kClear)) {
+            return false;
+          }
+        }
+        if (k < 0) return false;
+        const auto& nodes = W.piece(wall_piece_[c.entry]).nodes;
+        const Feature edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)],
+                                          nodes[static_cast<std::size_t>((k + 2) % 3)]);
+        for (const Candidate& o : cand)
+          if (&o != &c && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, edge)) return true;
+        return false;
+      };
+      for (Candidate& c : cand) {
+        if (!c.pending) continue;
+        if (held_by_a_face(c)) continue;  // not touching: cleared below, as it would be dropped
+        closest(c);
+      }
+    }
+    bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex
+    for (const Candidate& c : cand) on_feature = on_feature || (c.touching && c.cp.feature.kind != FeatureKind::Face);
     // (Both passes look only at touching edge and vertex candidates.)
     if (on_feature) {
       for (Candidate& ca : cand) {

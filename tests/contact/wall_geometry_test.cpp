@@ -1,6 +1,11 @@
 // Particle against triangles and segments: faces, edges, vertices, shared features.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <random>
+#include <utility>
+#include <vector>
+
 #include "contact/geometry.hpp"
 #include "engine/simulation.hpp"
 
@@ -138,6 +143,134 @@ TEST(SharedVertex, ParticleAtACornerSharedByBothTrianglesIsPushedOnceAndTheLoadS
   EXPECT_NEAR(t.sim.walls().load(0).normal_force, 0.5 * kn * (0.1 - dist), 1e-9 * kn);
   EXPECT_NEAR(t.sim.walls().load(1).normal_force, 0.5 * kn * (0.1 - dist), 1e-9 * kn);
   EXPECT_NEAR(t.sim.walls().load(0).kn_sum, 0.5 * kn, 1e-9 * kn);
+}
+
+/// The contact rule of a mesh, spelled out without the pass's shortcuts (its face planes,
+/// barycentric culls, the edges it leaves unsolved when a face holds them): each triangle's
+/// closest point, one-sided; an edge or vertex contact dropped where a touching face contact's
+/// triangle holds the feature, else counted once. Returns the contacts and their overlaps' sum.
+std::pair<std::size_t, double> mesh_contacts_by_the_rule(const Walls<3>& w, const Vec3& x, double r) {
+  struct Touch {
+    PieceId piece;
+    Feature feature;
+    double overlap;
+  };
+  std::vector<Touch> touch;
+  for (PieceId p = 0; p < w.piece_count(); ++p) {
+    const auto& nodes = w.piece(p).nodes;
+    const Vec3 &a = w.node_position(nodes[0]), &b = w.node_position(nodes[1]), &c = w.node_position(nodes[2]);
+    const ClosestPoint<3> cp = closest_on_triangle(x, a, b, c, nodes);
+    const double dist = std::sqrt(cp.distance2);
+    const Vec3 outward = cross(b - a, c - a);
+    const bool behind = dot(cp.point - x, outward) < 0.0;  // the centre past the face
+    if (dist < r) touch.push_back({p, cp.feature, behind ? r + dist : r - dist});
+  }
+  std::size_t count = 0;
+  double overlaps = 0.0;
+  for (std::size_t k = 0; k < touch.size(); ++k) {
+    const Touch& t = touch[k];
+    if (t.feature.kind != FeatureKind::Face) {
+      const auto held = [&](const Touch& o) {
+        if (o.feature.kind != FeatureKind::Face) return false;
+        const auto& n = w.piece(o.piece).nodes;
+        const auto has = [&](NodeId q) { return q == n[0] || q == n[1] || q == n[2]; };
+        return has(t.feature.nodes[0]) && has(t.feature.nodes[1]);
+      };
+      if (std::any_of(touch.begin(), touch.end(), held)) continue;
+      if (std::any_of(touch.begin(), touch.begin() + static_cast<std::ptrdiff_t>(k),
+                      [&](const Touch& o) { return o.feature == t.feature; }))
+        continue;  // counted with the first
+    }
+    ++count;
+    overlaps += t.overlap;
+  }
+  return {count, overlaps};
+}
+
+TEST(MeshContacts, MatchTheRuleAtRandomCentresNearAFoldedMeshOfObtuseTriangles) {
+  // A 3 x 3 node patch, its nodes drawn anew for every centre: its eight triangles uneven
+  // (many obtuse) and meeting at edges of both kinds (valleys and ridges). The centres of
+  // r = 0.1 spheres are drawn around it on both sides, near its nodes and edges.
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::size_t touching = 0, several = 0;
+  for (int trial = 0; trial < 6000; ++trial) {
+    Simulation<3> sim{SimulationSettings<3>{}};
+    auto& w = sim.walls();
+    NodeId id[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j)
+        id[i][j] = w.add_node(Vec3{{0.5 * i + 0.2 * (u(rng) - 0.5), 0.5 * j + 0.2 * (u(rng) - 0.5), 0.4 * (u(rng) - 0.5)}});
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j) {  // the particles on the +z side: outward normals towards -z
+        const bool flip = (i + j) % 2 == 1;  // the quads split along alternating diagonals
+        const NodeId a = id[i][j], b = id[i + 1][j], c = id[i + 1][j + 1], d = id[i][j + 1];
+        if (flip) {
+          w.add_piece({a, d, b});
+          w.add_piece({b, d, c});
+        } else {
+          w.add_piece({a, c, b});
+          w.add_piece({a, d, c});
+        }
+      }
+    for (PieceId p = 0; p < w.piece_count(); ++p) {  // (nodes move at most 0.1 in x and y: no triangle turns over)
+      const auto& n = w.piece(p).nodes;
+      ASSERT_LT(cross(w.node_position(n[1]) - w.node_position(n[0]), w.node_position(n[2]) - w.node_position(n[0]))[2], 0.0);
+    }
+    // Near a node or an edge midpoint of the patch, within 0.12 of it in every direction.
+    const int i = static_cast<int>(u(rng) * 5), j = static_cast<int>(u(rng) * 5);
+    const Vec3 lo = w.node_position(id[i / 2][j / 2]), hi = w.node_position(id[(i + 1) / 2][(j + 1) / 2]);
+    const Vec3 x = 0.5 * (lo + hi) + Vec3{{0.24 * u(rng) - 0.12, 0.24 * u(rng) - 0.12, 0.24 * u(rng) - 0.12}};
+    const double r = 0.1;
+    sim.particles().add(0, x, r, 2650.0);
+    sim.initialize();
+    sim.contacts().update(sim.particles(), sim.walls());
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+    const auto [count, overlaps] = mesh_contacts_by_the_rule(w, x, r);
+    const double kn = sim.contacts().settings().wall[0].kn;
+    double normal = 0.0;
+    for (PieceId p = 0; p < w.piece_count(); ++p) normal += w.load(p).normal_force;
+    ASSERT_EQ(sim.contacts().stats().wall_contacts, count) << "trial " << trial << " at " << x[0] << " " << x[1] << " " << x[2];
+    ASSERT_NEAR(normal, kn * overlaps, 1e-9 * kn * r) << "trial " << trial;
+    touching += count > 0;
+    several += count > 1;
+  }
+  // The draws reach the cases that matter: contacts, and centres touching two pieces at once.
+  EXPECT_GT(touching, 1000u);
+  EXPECT_GT(several, 100u);
+}
+
+TEST(SharedEdge, AFaceContactDoesNotHideTheNeighboursOtherEdge) {
+  // Triangles A = (c, d, a) and B = (c, a, b) share edge c-a; B's angle at c is 120 degrees and
+  // A's 175. A centre 0.05 from c at 170 degrees, 0.05 above the plane, lies over A's face and
+  // past both of B's edge lines at c: B's closest point is on its edge c-b, which A does not
+  // hold. Both contacts count, whatever the order of B's nodes.
+  const double deg = kPi / 180.0;
+  const Vec3 c{{0, 0, 0}}, a{{1, 0, 0}}, b{{std::cos(-120 * deg), std::sin(-120 * deg), 0}};
+  const Vec3 d{{std::cos(175 * deg), std::sin(175 * deg), 0}};
+  const Vec3 x{{0.05 * std::cos(170 * deg), 0.05 * std::sin(170 * deg), 0.05}};
+  for (int rotation = 0; rotation < 3; ++rotation) {
+    Simulation<3> sim{SimulationSettings<3>{}};
+    auto& w = sim.walls();
+    const NodeId nc = w.add_node(c), na = w.add_node(a), nb = w.add_node(b), nd = w.add_node(d);
+    w.add_piece({nc, nd, na});  // outward -z: the particles at z > 0
+    const std::array<NodeId, 3> tri{nc, na, nb};
+    w.add_piece({tri[static_cast<std::size_t>(rotation)], tri[static_cast<std::size_t>((rotation + 1) % 3)],
+                 tri[static_cast<std::size_t>((rotation + 2) % 3)]});
+    sim.particles().add(0, x, 0.1, 2650.0);
+    sim.initialize();
+    sim.contacts().update(sim.particles(), sim.walls());
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+    const double kn = sim.contacts().settings().wall[0].kn;
+    EXPECT_EQ(sim.contacts().stats().wall_contacts, 2u) << "rotation " << rotation;
+    EXPECT_NEAR(w.load(0).normal_force, kn * 0.05, 1e-9 * kn) << "rotation " << rotation;
+    const auto [count, overlaps] = mesh_contacts_by_the_rule(w, x, 0.1);
+    EXPECT_EQ(count, 2u);
+    EXPECT_NEAR(w.load(1).normal_force, kn * (overlaps - 0.05), 1e-9 * kn) << "rotation " << rotation;
+    EXPECT_GT(w.load(1).normal_force, 0.0);
+  }
 }
 
 TEST(SharedVertex, TwoDimensionalChainNodePushesOnceAndSplitsTheLoad) {
