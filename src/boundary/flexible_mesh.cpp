@@ -8,6 +8,8 @@
 
 #include <fmt/format.h>
 
+#include "core/simd.hpp"
+
 namespace flexdem {
 
 namespace {
@@ -103,6 +105,7 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_area_.assign(n_tris, 0.0);
   m.tri_vel_.assign(n_tris, 0.0);
   m.tri_stiff_.assign(n_tris, 0.0);
+  m.tri_heron_.assign(n_tris, 0.0);
 
   // Eq. 21 normals must point outward (Eq. 10/22 only a check).
   for (std::size_t t = 0; t < n_tris; ++t) {
@@ -154,6 +157,51 @@ double FlexibleMesh::ring_pressure(const Walls<3>& w, int k) const {
   return a > 0.0 ? fn / a : 0.0;
 }
 
+template <class T>
+void FlexibleMesh::triangle_lanes(const Walls<3>& walls, std::size_t t, bool heron) {
+  // Each lane the operations of the Vec3 expressions in the comments, in their order.
+  constexpr int L = simd::lanes<T>;
+  using P = std::array<T, 3>;
+  auto corner = [&](int k) {
+    P x;
+    for (int d = 0; d < 3; ++d)
+      x[static_cast<std::size_t>(d)] = simd::make<T>([&](int l) {
+        return walls.node_position(nodes_[tri_nodes_[t + static_cast<std::size_t>(l)][static_cast<std::size_t>(k)]])[d];
+      });
+    return x;
+  };
+  const auto minus = [](const P& u, const P& v) { return P{u[0] - v[0], u[1] - v[1], u[2] - v[2]}; };
+  const auto length = [](const P& u) { return simd::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]); };  // norm
+  const P a = corner(0), b = corner(1), c = corner(2);
+  const P u = minus(b, a), v = minus(c, a);
+  const P cr{u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};  // cross(b - a, c - a)
+  const T len = length(cr);
+  const T zero = simd::splat<T>(0.0);
+  const auto has_area = len > zero;
+  const T inv = simd::splat<T>(1.0) / simd::select(has_area, len, simd::splat<T>(1.0));  // cr / len
+  P n;
+  for (std::size_t d = 0; d < 3; ++d) n[d] = simd::select(has_area, cr[d] * inv, zero);
+  const T third = simd::splat<T>(1.0 / 3.0);  // (a + b + c) / 3
+  const T gx = (a[0] + b[0] + c[0]) * third, gy = (a[1] + b[1] + c[1]) * third;
+  const auto inverted = n[0] * gx + n[1] * gy + n[2] * zero < zero;  // dot(n, horizontal(g)) < 0
+  for (std::size_t d = 0; d < 3; ++d) n[d] = simd::select(inverted, n[d] * simd::splat<T>(-1.0), n[d]);
+  const T area = simd::splat<T>(0.5) * len;
+  T s = zero;
+  if (heron) {  // heron_area(a, b, c)
+    const T la = length(minus(b, c)), lb = length(minus(c, a)), lc = length(minus(a, b));
+    const T p = simd::splat<T>(0.5) * (la + lb + lc);
+    const T s2 = p * (p - la) * (p - lb) * (p - lc);
+    s = simd::select(s2 > zero, simd::sqrt(simd::select(s2 > zero, s2, zero)), zero);
+  }
+  for (int l = 0; l < L; ++l) {
+    const std::size_t k = t + static_cast<std::size_t>(l);
+    tri_n_[k] = Vec3{{simd::lane(n[0], l), simd::lane(n[1], l), simd::lane(n[2], l)}};
+    tri_area_[k] = simd::lane(area, l);
+    if (heron) tri_heron_[k] = simd::lane(s, l);
+    inverted_pieces += simd::test(inverted, l) ? 1 : 0;
+  }
+}
+
 void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*/, const StepContext& ctx) {
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
   const std::size_t t_begin = static_cast<std::size_t>(bottom_) * per_ring;
@@ -163,23 +211,12 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   for (int k = bottom_; k <= top_; ++k)
     ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)]);
 
-  // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted piece.
-  for (std::size_t t = t_begin; t < t_end; ++t) {
-    const auto& tn = tri_nodes_[t];
-    const Vec3& a = walls.node_position(nodes_[tn[0]]);
-    const Vec3& b = walls.node_position(nodes_[tn[1]]);
-    const Vec3& c = walls.node_position(nodes_[tn[2]]);
-    const Vec3 cr = cross(b - a, c - a);
-    const double len = norm(cr);
-    Vec3 n = len > 0.0 ? cr / len : Vec3{};
-    const Vec3 g = (a + b + c) / 3.0;
-    if (dot(n, horizontal(g)) < 0.0) {
-      n = -n;
-      ++inverted_pieces;
-    }
-    tri_n_[t] = n;
-    tri_area_[t] = 0.5 * len;
-  }
+  // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted
+  // piece. WSA: the Heron areas of the servo too. simd::kWidth triangles at a time.
+  const bool heron = spec_.servo == MeshServo::Triangle;
+  std::size_t t = t_begin;
+  for (; t + simd::kWidth <= t_end; t += simd::kWidth) triangle_lanes<simd::wide>(walls, t, heron);
+  for (; t < t_end; ++t) triangle_lanes<double>(walls, t, heron);
 
   // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
   // clamp per triangle would cut the pull of the soft triangles and bias the mean.
@@ -204,9 +241,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
     }
   } else {
     for (std::size_t t = t_begin; t < t_end; ++t) {
-      const auto& tn = tri_nodes_[t];
-      const double s = heron_area(walls.node_position(nodes_[tn[0]]), walls.node_position(nodes_[tn[1]]),
-                                  walls.node_position(nodes_[tn[2]]));
+      const double s = tri_heron_[t];
       const PieceLoad<3>& l = walls.load(tris_[t]);
       const ServoOutput out =
           servo_velocity<3>(piece_servo, s > 0.0 ? l.normal_force / s : 0.0, s, l.kn_sum, ctx.dt);
@@ -251,11 +286,13 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         weight_sum += raw_weight(t);
         if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
       }
+      // Equal weights: 1 / n for every triangle, one division (the same value as 1 / sum).
+      const double equal = 1.0 / (weight_sum > 0.0 ? weight_sum : n_active);
       Vec3 v{}, normal{};  // normal: the node's vector area (direction only)
       for (int q = 0; q < cnt; ++q) {
         const std::uint32_t t = inc[static_cast<std::size_t>(q)];
         if (!triangle_active(t)) continue;
-        const double wgt = weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
+        const double wgt = !stiff_w && !area_w ? equal : weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
         v += (wgt * tri_vel_[t]) * tri_n_[t];
         normal += tri_area_[t] * tri_n_[t];
       }

@@ -241,6 +241,11 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<double> tri_area_;
   std::vector<double> tri_vel_;
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
+  std::vector<double> tri_heron_;  // WSA: heron_area() of each triangle this step
+  /// tri_n_, tri_area_ (and with `heron` tri_heron_) of active triangles [t, t + lanes<T>)
+  /// from the node positions, each lane the IEEE operations of the scalar expressions.
+  template <class T>
+  void triangle_lanes(const Walls<3>& walls, std::size_t t, bool heron);
 };
 
 }  // namespace flexdem

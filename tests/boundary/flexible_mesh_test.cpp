@@ -731,6 +731,54 @@ TEST(FlexibleMesh, AnInvertedTriangleIsCountedAndFlippedNotThrown) {
   EXPECT_GT(nn[0] * g[0] + nn[1] * g[1], 0.0);
 }
 
+TEST(FlexibleMesh, TheTriangleGeometryOfEachStepIsTheScalarFormulasToTheBit) {
+  // control() finds the normals, areas and (WSA) Heron areas several triangles at a time; each
+  // must be what the formulas give one by one. 7 nodes per ring, 3 wall rings: 42 triangles,
+  // whole groups and a remainder; the nodes jittered, one dragged so that a triangle inverts.
+  FlexibleMeshSpec spec;
+  spec.layers = 3;
+  spec.nodes_per_ring = 7;
+  spec.radius_m = kR;
+  spec.servo = MeshServo::Triangle;
+  Rig rig(spec);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-0.5, 0.5);
+  for (const NodeId n : rig.mesh.nodes()) {
+    const Vec3 x = rig.walls.node_position(n);
+    rig.walls.set_node_position(n, x + Vec3{{0.1 * kR * u(rng), 0.1 * kR * u(rng), 0.0}});
+  }
+  const NodeId dragged = rig.mesh.node(1, 0);  // past its neighbour (1, 1): Up(1, 0) winds clockwise
+  const double th = 2 * kPi * 1.8 / 7;
+  rig.walls.set_node_position(dragged, Vec3{{kR * std::cos(th), kR * std::sin(th), kH / 3}});
+  const ServoSettings sv = servo_settings();
+  for (std::size_t t = 0; t < rig.mesh.triangles().size(); ++t) {  // near the target: no clamp
+    const auto& tn = rig.mesh.triangle_nodes(t);
+    const auto pos = [&](int k) { return rig.walls.node_position(rig.mesh.nodes()[tn[static_cast<std::size_t>(k)]]); };
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+    l.normal_force = (0.95 + 0.003 * static_cast<double>(t)) * sv.target_pa * 0.5 * norm(cross(pos(1) - pos(0), pos(2) - pos(0)));
+    l.kn_sum = 5e9;
+  }
+  rig.control();
+  EXPECT_GE(rig.mesh.inverted_pieces, 1u);
+  for (std::size_t t = 0; t < rig.mesh.triangles().size(); ++t) {
+    const auto& tn = rig.mesh.triangle_nodes(t);
+    const auto pos = [&](int k) { return rig.walls.node_position(rig.mesh.nodes()[tn[static_cast<std::size_t>(k)]]); };
+    const Vec3 a = pos(0), b = pos(1), c = pos(2);
+    const Vec3 cr = cross(b - a, c - a);
+    const double len = norm(cr);
+    Vec3 n = cr / len;
+    const Vec3 g = (a + b + c) / 3.0;
+    if (dot(n, Vec3{{g[0], g[1], 0.0}}) < 0.0) n = -n;
+    EXPECT_EQ(rig.mesh.triangle_normals()[t], n) << "triangle " << t;
+    EXPECT_EQ(rig.mesh.triangle_areas()[t], 0.5 * len) << "triangle " << t;
+    const double s = FlexibleMesh::heron_area(a, b, c);
+    const PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+    const ServoOutput want = servo_velocity<3>(sv, l.normal_force / s, s, l.kn_sum, kDt);
+    EXPECT_FALSE(want.clamped);
+    EXPECT_EQ(rig.mesh.triangle_velocities()[t], want.velocity) << "triangle " << t;
+  }
+}
+
 TEST(FlexibleMesh, InASimulationTheRingServoBringsFixedParticlesToTheTargetPressure) {
   // 3 wall rings of an 8-gon around 3 x 8 fixed spheres (r = 0.1) that do not touch it at
   // first: the mesh closes in at the Eq. 19 speed, then every ring servoes to sigma_tar.
