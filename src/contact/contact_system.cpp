@@ -775,7 +775,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
       }
     }
     FLEXDEM_OMP(barrier)
-    // Halo contributions to my slots, in thread order; the buffers are left zero.
+    // Halo contributions to my slots, in thread order (the chunks written this pass).
     for (int u = 0; u < m; ++u) {
       if (u == t) continue;
       Halo& h = halo_[static_cast<std::size_t>(u)];
@@ -787,8 +787,6 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
         for (std::size_t k = first; k < last; ++k) {
           particles.force[k] += h.force[k];
           particles.moment[k] += h.moment[k];
-          h.force[k] = V{};
-          h.moment[k] = R{};
         }
       }
     }
@@ -891,9 +889,6 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   const double* rad = P.radius.data();
   V* F = P.force.data();
   R* M = P.moment.data();
-  V* HF = halo ? halo->force.data() : nullptr;
-  R* HM = halo ? halo->moment.data() : nullptr;
-  std::uint8_t* touched = halo ? halo->touched.data() : nullptr;
   const std::uint32_t* pi = pair_i_.data();
   const std::uint32_t* pj = pair_j_.data();
   const std::uint8_t* img = pair_img_.data();
@@ -950,13 +945,11 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         for (int c = 0; c < RD; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
         F[i] += f;
         M[i] += mi;
-        if (!HF || (j >= own.first && j < own.last)) {
+        if (!halo || (j >= own.first && j < own.last)) {
           F[j] -= f;
           M[j] += mj;
         } else {
-          HF[j] -= f;
-          HM[j] += mj;
-          touched[j / Halo::kChunk] = 1;
+          halo->add(j, f, mj);
         }
       }
       for (int c = 0; c < Dim; ++c) shear[e][c] = b.shear[c][k];
@@ -1032,9 +1025,7 @@ void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* 
         F[j] -= f;
         M[j] += mj;
       } else {
-        halo->force[j] -= f;
-        halo->moment[j] += mj;
-        halo->touched[j / Halo::kChunk] = 1;
+        halo->add(j, f, mj);
       }
     }
   }

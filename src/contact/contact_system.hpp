@@ -173,7 +173,23 @@ class ContactSystem {
     static constexpr std::size_t kChunk = 64;  // slots per flag of `touched`
     std::vector<V> force;
     std::vector<R> moment;
-    std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass
+    std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass (only those are read)
+
+    /// -f and m to slot j's entries. A chunk is zeroed by its first write of the pass, not by
+    /// the thread that reads it: that one then only reads the lines the writer's core holds
+    /// (zeroing them after the read sent every line across and back: 3D periodic peer case
+    /// at 2 threads, the merge took 30-46 us of a 1.1 ms pass).
+    FLEXDEM_INLINE void add(std::size_t j, const V& f, const R& m) {
+      std::uint8_t& written = touched[j / kChunk];
+      if (!written) {
+        const std::size_t first = j - j % kChunk, last = std::min(force.size(), first + kChunk);
+        std::fill(force.begin() + static_cast<std::ptrdiff_t>(first), force.begin() + static_cast<std::ptrdiff_t>(last), V{});
+        std::fill(moment.begin() + static_cast<std::ptrdiff_t>(first), moment.begin() + static_cast<std::ptrdiff_t>(last), R{});
+        written = 1;
+      }
+      force[j] -= f;
+      moment[j] += m;
+    }
   };
 
   /// Work sharing of a threaded pass (ChunkShares): chunks of kChunkRows rows.
