@@ -877,6 +877,8 @@ class Runner {
       log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));
     log_ += fmt::format("profile: of forces, particle pairs {:.3f} s{}\n", sim_.contacts().stats().pair_seconds,
                         resolve_threads(sim_.settings().threads) > 1 ? " (thread 0's rows)" : "");
+    log_ += fmt::format("profile: of detect, {} neighbour list rebuilds {:.3f} s\n", sim_.contacts().stats().rebuilds,
+                        sim_.contacts().stats().rebuild_seconds);
     JsonObject j;
     j.set("flexdem_version", FLEXDEM_VERSION)
         .set("dimension", Dim)
