@@ -63,7 +63,7 @@ template <class T>
   if constexpr (lanes<T> == 1) {
     return x;
   } else {
-    T v;
+    T v{};
     for (int k = 0; k < lanes<T>; ++k) v[k] = x;
     return v;
   }
