@@ -255,6 +255,7 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
   const double vb = walls.plane_of(platens.bottom).velocity[2];
   const double vt = walls.plane_of(platens.top).velocity[2];
   const bool area_w = spec_.weights == NodeWeights::Area;
+  const bool equal_w = !stiff_w && !area_w;  // every raw weight 1: a node's weights all 1 / n
   const auto raw_weight = [&](std::uint32_t t) {
     return stiff_w ? tri_stiff_[t] : area_w ? tri_area_[t] : 1.0;
   };
@@ -286,13 +287,13 @@ void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*
         weight_sum += raw_weight(t);
         if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
       }
-      // Equal weights: 1 / n for every triangle, one division (the same value as 1 / sum).
-      const double equal = 1.0 / (weight_sum > 0.0 ? weight_sum : n_active);
+      // Equal weights: 1 / sum (= 1 / n) for every triangle, one division per node.
+      const double equal = equal_w && weight_sum > 0.0 ? 1.0 / weight_sum : 0.0;
       Vec3 v{}, normal{};  // normal: the node's vector area (direction only)
       for (int q = 0; q < cnt; ++q) {
         const std::uint32_t t = inc[static_cast<std::size_t>(q)];
         if (!triangle_active(t)) continue;
-        const double wgt = !stiff_w && !area_w ? equal : weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
+        const double wgt = equal_w ? equal : weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
         v += (wgt * tri_vel_[t]) * tri_n_[t];
         normal += tri_area_[t] * tri_n_[t];
       }

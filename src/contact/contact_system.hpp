@@ -348,7 +348,7 @@ class ContactSystem {
   template <class T>
   static void face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out);
 
-  // Per-thread scratch of the force passes (kept zero between passes).
+  // Per-thread scratch of the force passes (a halo chunk holds data only where its flag is set).
   std::vector<Halo> halo_;
   std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;
   ChunkShares shares_;
