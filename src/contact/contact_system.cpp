@@ -323,45 +323,73 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   const std::size_t cells = grid_.cell_count();
   const bool periodic = periodic_.any();
   for (int c = 0; c < kImageCodes<Dim>; ++c) image_shift_[static_cast<std::size_t>(c)] = grid_.image_shift(c);
+  if (row_count_.size() < static_cast<std::size_t>(nt)) row_count_.resize(static_cast<std::size_t>(nt));
+  // Each thread finds the pairs of the cell chunks it takes and counts them per row; then the
+  // rows' starts, each thread's place in every row, and each thread writes its own pairs. The
+  // order within a row depends on who found what; the sort by partner below removes it.
+  build_shares_.reset(cells, nt, 64);
+  pair_start_.resize(n + 1);
+  pair_start_[0] = 0;
+  std::size_t np = 0;
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
-    const SlotRange mine = block(t, cells, m);
     auto& pairs = found[static_cast<std::size_t>(t)];
     pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
-    grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j, int image) {
-      const double reach = particles.radius[i] + particles.radius[j] + skin;
-      const V xj = image == kNoImage<Dim> ? particles.position[j]
-                                          : particles.position[j] + image_shift_[static_cast<std::size_t>(image)];
-      if (norm2(xj - particles.position[i]) >= reach * reach) return;
-      if (particles.id[j] < particles.id[i]) {
-        std::swap(i, j);
-        image = opposite_image<Dim>(image);
-      }
-      pairs.push_back({i, j, image});
+    if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
+    build_shares_.share(t, m, [&](SlotRange mine) {
+      grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j, int image) {
+        const double reach = particles.radius[i] + particles.radius[j] + skin;
+        const V xj = image == kNoImage<Dim> ? particles.position[j]
+                                            : particles.position[j] + image_shift_[static_cast<std::size_t>(image)];
+        if (norm2(xj - particles.position[i]) >= reach * reach) return;
+        if (particles.id[j] < particles.id[i]) {
+          std::swap(i, j);
+          image = opposite_image<Dim>(image);
+        }
+        pairs.push_back({i, j, image});
+      });
     });
-  }
-  pair_start_.assign(n + 1, 0);
-  for (const auto& pairs : found)
-    for (const auto& pr : pairs) ++pair_start_[pr.i + 1];
-  for (std::size_t r = 0; r < n; ++r) pair_start_[r + 1] += pair_start_[r];
-  const std::size_t np = pair_start_[n];
-  reserve_for(pair_j_, np);
-  reserve_for(pair_i_, np);
-  reserve_for(pair_jid_, np);
-  reserve_for(pair_shear_, np);
-  reserve_for(pair_roll_, np);
-  reserve_for(pair_fn_, np);
-  if (periodic) reserve_for(pair_img_, np);
-  pair_j_.resize(np);
-  pair_img_.resize(periodic ? np : 0);
-  {
-    std::vector<std::uint32_t> fill(pair_start_.begin(), pair_start_.end() - 1);
-    for (const auto& pairs : found)
-      for (const auto& pr : pairs) {
-        if (periodic) pair_img_[fill[pr.i]] = static_cast<std::uint8_t>(pr.image);
-        pair_j_[fill[pr.i]++] = pr.j;
+    auto& count = row_count_[static_cast<std::size_t>(t)];
+    count.assign(n, 0);
+    for (const auto& pr : pairs) ++count[pr.i];
+    FLEXDEM_OMP(barrier)
+    const SlotRange rows = block(t, n, m);
+    for (std::size_t r = rows.first; r < rows.last; ++r) {
+      std::uint32_t sum = 0;
+      for (int u = 0; u < m; ++u) sum += row_count_[static_cast<std::size_t>(u)][r];
+      pair_start_[r + 1] = sum;
+    }
+    FLEXDEM_OMP(barrier)
+    FLEXDEM_OMP(single)
+    {
+      for (std::size_t r = 0; r < n; ++r) pair_start_[r + 1] += pair_start_[r];
+      np = pair_start_[n];
+      reserve_for(pair_j_, np);
+      reserve_for(pair_jid_, np);
+      reserve_for(pair_shear_, np);
+      reserve_for(pair_roll_, np);
+      reserve_for(pair_fn_, np);
+      if (periodic) reserve_for(pair_img_, np);
+      reserve_for(pair_i_, np);
+      pair_j_.resize(np);
+      pair_img_.resize(periodic ? np : 0);
+    }
+    for (std::size_t r = rows.first; r < rows.last; ++r) {  // count -> this thread's next place in row r
+      std::uint32_t at = pair_start_[r];
+      for (int u = 0; u < m; ++u) {
+        std::uint32_t& c = row_count_[static_cast<std::size_t>(u)][r];
+        const std::uint32_t k = c;
+        c = at;
+        at += k;
       }
+    }
+    FLEXDEM_OMP(barrier)
+    for (const auto& pr : pairs) {
+      const std::uint32_t e = count[pr.i]++;
+      if (periodic) pair_img_[e] = static_cast<std::uint8_t>(pr.image);
+      pair_j_[e] = pr.j;
+    }
   }
   for (auto& f : found) f.clear();
   pair_shear_.resize(np);
@@ -371,10 +399,9 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   pair_i_.resize(np);
   // Per row: sorted by partner id, then the history of the old row (a merge: both sorted).
   // The rows cover every entry: each row clears its own (in parallel, not a serial assign).
-  FLEXDEM_OMP(parallel for schedule(static) num_threads(nt) if (nt > 1))
-  for (std::size_t k = 0; k < n; ++k) {
+  auto one_row = [&](std::size_t k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
-    if (b == e_end) continue;
+    if (b == e_end) return;
     std::fill(pair_shear_.begin() + b, pair_shear_.begin() + e_end, V{});
     std::fill(pair_roll_.begin() + b, pair_roll_.begin() + e_end, R{});
     std::fill(pair_fn_.begin() + b, pair_fn_.begin() + e_end, 0.0);
@@ -401,10 +428,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
           pair_roll_[e] = h->rolling_moment;
           pair_fn_[e] = 1e-300;  // touching at the checkpoint
         }
-      continue;
+      return;
     }
     const std::size_t o = old_of[k];
-    if (o >= old_rows) continue;
+    if (o >= old_rows) return;
     std::uint32_t q = old_pair_start[o];
     const std::uint32_t q_end = old_pair_start[o + 1];
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
@@ -415,7 +442,12 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         pair_fn_[e] = old_pair_fn[q++];
       }
     }
-  }
+  };
+  build_shares_.reset(n, nt, 512);
+  FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
+  build_shares_.share(thread_index(), team_size(), [&](SlotRange rows) {
+    for (std::size_t k = rows.first; k < rows.last; ++k) one_row(k);
+  });
 
   // Particle-wall candidates within r + skin of an active piece: planes and cylinders split by
   // particles, mesh pieces by piece, each thread into its own list (each row is sorted by piece

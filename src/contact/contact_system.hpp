@@ -113,8 +113,8 @@ class ContactSystem {
   /// Threads of the force passes and the displacement check (0: the OpenMP default). The
   /// result depends on the count only: reruns with the same count are bit-identical.
   void set_threads(int threads) { threads_ = threads; }
-  /// Tests: `thread` sleeps this long at the start of every threaded force pass, so that the
-  /// others take its chunks (a run must not change by a bit).
+  /// Tests: `thread` sleeps this long at the start of every threaded force pass and of every
+  /// rebuild's pair search, so that the others take its chunks (a run must not change by a bit).
   void delay_thread_for_testing(int thread, std::chrono::microseconds delay) { test_delay_ = {thread, delay}; }
   int threads() const { return threads_; }
   /// The last pass's counts (contact_force_sum computed on first use after a pass).
@@ -310,6 +310,8 @@ class ContactSystem {
     int image;  // of j, seen from i
   };
   std::vector<std::vector<Found>> found_;                    // per thread
+  std::vector<std::vector<std::uint32_t>> row_count_;        // per thread: its pairs per row, then its place in each
+  ChunkShares build_shares_;                                 // rebuild()'s
   std::vector<std::pair<std::uint32_t, PieceId>> near_;      // particle-wall candidates
   std::vector<std::vector<std::pair<std::uint32_t, PieceId>>> near_by_thread_;  // their parts, per thread
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before

@@ -96,7 +96,9 @@ TEST(Threads, TwoThreadsRerunBitIdentical3D) { two_threads_rerun_bit_identical<3
 /// forces in the order of its rows, so the run is the same to the bit whichever thread
 /// evaluated what. One thread or the other is held back at every pass, so that the other
 /// takes its chunks (fails if a taken chunk's forces are applied by the thread that
-/// took it, out of the owner's order, or not at all).
+/// took it, out of the owner's order, or not at all). It is held back at every rebuild's
+/// pair search too, so that the other finds the pairs of its cells: fails if a row's order
+/// depends on which thread found which pair.
 template <int Dim>
 void chunks_taken_by_the_other_thread_change_no_bit() {
   const Run a = squeeze<Dim>(2, 120);
