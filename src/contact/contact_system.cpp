@@ -856,6 +856,45 @@ struct PairBatch {
   bool sliding[B];
 };
 
+#if FLEXDEM_SIMD && defined(__AVX512F__) && defined(__AVX512VL__) && !defined(FLEXDEM_SIMD_256)
+#define FLEXDEM_ROWS_512 1
+/// The 3-vectors at base[at[0]], ..., base[at[7]] as three 8-lane columns (x, y, z): one
+/// masked load per vector and a transpose, in place of 24 loads and as many inserts.
+template <class T>
+[[gnu::always_inline]] inline void columns3(const Vec<3>* base, const std::uint32_t* at, kernel::V<T, 3>& out) {
+  static_assert(sizeof(Vec<3>) == 3 * sizeof(double) && simd::lanes<T> == 8);
+  auto row = [&](int l) { return _mm256_maskz_loadu_pd(0x7, base[at[l]].c.data()); };  // x y z 0
+  // (The masked forms, every lane set: the plain ones pass GCC 12 an undefined operand, as for sqrt.)
+  const __m512d none = _mm512_setzero_pd();
+  auto two = [&](int l) {
+    return _mm512_mask_insertf64x4(none, 0xff, _mm512_mask_insertf64x4(none, 0xff, none, row(l), 0), row(l + 1), 1);
+  };
+  const __m512d a0 = two(0), a1 = two(2), a2 = two(4), a3 = two(6);
+  const __m512i xy = _mm512_setr_epi64(0, 4, 8, 12, 1, 5, 9, 13), z = _mm512_setr_epi64(2, 6, 10, 14, 3, 7, 11, 15);
+  const __m512d xy03 = _mm512_permutex2var_pd(a0, xy, a1), xy47 = _mm512_permutex2var_pd(a2, xy, a3);
+  const __m512d z03 = _mm512_permutex2var_pd(a0, z, a1), z47 = _mm512_permutex2var_pd(a2, z, a3);
+  out.c[0] = reinterpret_cast<T>(_mm512_mask_shuffle_f64x2(none, 0xff, xy03, xy47, 0x44));  // low halves: x
+  out.c[1] = reinterpret_cast<T>(_mm512_mask_shuffle_f64x2(none, 0xff, xy03, xy47, 0xee));  // high halves: y
+  out.c[2] = reinterpret_cast<T>(_mm512_mask_shuffle_f64x2(none, 0xff, z03, z47, 0x44));
+}
+/// The same for 2-vectors (x, y).
+template <class T>
+[[gnu::always_inline]] inline void columns2(const Vec<2>* base, const std::uint32_t* at, kernel::V<T, 2>& out) {
+  static_assert(sizeof(Vec<2>) == 2 * sizeof(double) && simd::lanes<T> == 8);
+  const __m512d none = _mm512_setzero_pd();
+  auto row = [&](int l) { return _mm_loadu_pd(base[at[l]].c.data()); };  // x y
+  auto four = [&](int l) {
+    const __m256d lo = _mm256_set_m128d(row(l + 1), row(l)), hi = _mm256_set_m128d(row(l + 3), row(l + 2));
+    return _mm512_mask_insertf64x4(none, 0xff, _mm512_mask_insertf64x4(none, 0xff, none, lo, 0), hi, 1);
+  };
+  const __m512d a0 = four(0), a1 = four(4);
+  out.c[0] = reinterpret_cast<T>(_mm512_permutex2var_pd(a0, _mm512_setr_epi64(0, 2, 4, 6, 8, 10, 12, 14), a1));
+  out.c[1] = reinterpret_cast<T>(_mm512_permutex2var_pd(a0, _mm512_setr_epi64(1, 3, 5, 7, 9, 11, 13, 15), a1));
+}
+#else
+#define FLEXDEM_ROWS_512 0
+#endif
+
 /// Evaluates batch entries [k, k + lanes<T>) in the lanes of T.
 template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 [[gnu::always_inline]] inline void evaluate_lanes(PairBatch<Dim, B>& b, int k, const ParticleStore<Dim>& P,
@@ -870,6 +909,40 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
     b.j[k + l] = pj[b.e[k + l]];
   }
   auto gather = [&](auto value) { return simd::make<T>([&](int l) { return value(k + l); }); };
+#if FLEXDEM_ROWS_512
+  if constexpr (Dim == 3 && simd::lanes<T> == 8) {
+    columns3<T>(P.position.data(), b.i + k, q.xi);
+    columns3<T>(P.position.data(), b.j + k, q.xj);
+    if constexpr (Periodic) {  // the partner's image nearest i (a zero shift inside the box)
+      for (int c = 0; c < Dim; ++c) q.xj.c[c] += gather([&](int m) { return shift[img[b.e[m]]][c]; });
+    }
+    columns3<T>(P.velocity.data(), b.i + k, q.vi);
+    columns3<T>(P.velocity.data(), b.j + k, q.vj);
+    columns3<T>(P.omega.data(), b.i + k, q.wi);
+    columns3<T>(P.omega.data(), b.j + k, q.wj);
+    std::uint32_t e8[8];
+    for (int l = 0; l < 8; ++l) e8[l] = b.e[k + l];
+    columns3<T>(shear, e8, q.shear);
+    if constexpr (Rolling) columns3<T>(roll, e8, q.rolling);
+  } else if constexpr (Dim == 2 && simd::lanes<T> == 8) {
+    columns2<T>(P.position.data(), b.i + k, q.xi);
+    columns2<T>(P.position.data(), b.j + k, q.xj);
+    if constexpr (Periodic) {
+      for (int c = 0; c < Dim; ++c) q.xj.c[c] += gather([&](int m) { return shift[img[b.e[m]]][c]; });
+    }
+    columns2<T>(P.velocity.data(), b.i + k, q.vi);
+    columns2<T>(P.velocity.data(), b.j + k, q.vj);
+    std::uint32_t e8[8];
+    for (int l = 0; l < 8; ++l) e8[l] = b.e[k + l];
+    columns2<T>(shear, e8, q.shear);
+    for (int c = 0; c < RD; ++c) {
+      q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
+      q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
+      if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return roll[b.e[m]][c]; });
+    }
+  } else
+#endif
+  {
   for (int c = 0; c < Dim; ++c) {
     q.xi.c[c] = gather([&](int m) { return P.position[b.i[m]][c]; });
     if constexpr (Periodic)  // the partner's image nearest i (a zero shift inside the box)
@@ -884,6 +957,7 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
     q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
     q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
     if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return roll[b.e[m]][c]; });
+  }
   }
   q.Ri = gather([&](int m) { return P.radius[b.i[m]]; });
   q.Rj = gather([&](int m) { return P.radius[b.j[m]]; });
