@@ -861,7 +861,7 @@ struct PairBatch {
 /// The 3-vectors at base[at[0]], ..., base[at[7]] as three 8-lane columns (x, y, z): one
 /// masked load per vector and a transpose, in place of 24 loads and as many inserts.
 template <class T>
-[[gnu::always_inline]] inline void columns3(const Vec<3>* base, const std::uint32_t* at, kernel::V<T, 3>& out) {
+[[gnu::always_inline]] inline void columns(const Vec<3>* base, const std::uint32_t* at, kernel::V<T, 3>& out) {
   static_assert(sizeof(Vec<3>) == 3 * sizeof(double) && simd::lanes<T> == 8);
   auto row = [&](int l) { return _mm256_maskz_loadu_pd(0x7, base[at[l]].c.data()); };  // x y z 0
   // (The masked forms, every lane set: the plain ones pass GCC 12 an undefined operand, as for sqrt.)
@@ -879,7 +879,7 @@ template <class T>
 }
 /// The same for 2-vectors (x, y).
 template <class T>
-[[gnu::always_inline]] inline void columns2(const Vec<2>* base, const std::uint32_t* at, kernel::V<T, 2>& out) {
+[[gnu::always_inline]] inline void columns(const Vec<2>* base, const std::uint32_t* at, kernel::V<T, 2>& out) {
   static_assert(sizeof(Vec<2>) == 2 * sizeof(double) && simd::lanes<T> == 8);
   const __m512d none = _mm512_setzero_pd();
   auto row = [&](int l) { return _mm_loadu_pd(base[at[l]].c.data()); };  // x y
@@ -910,35 +910,25 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
   }
   auto gather = [&](auto value) { return simd::make<T>([&](int l) { return value(k + l); }); };
 #if FLEXDEM_ROWS_512
-  if constexpr (Dim == 3 && simd::lanes<T> == 8) {
-    columns3<T>(P.position.data(), b.i + k, q.xi);
-    columns3<T>(P.position.data(), b.j + k, q.xj);
+  if constexpr (simd::lanes<T> == 8) {
+    columns<T>(P.position.data(), b.i + k, q.xi);
+    columns<T>(P.position.data(), b.j + k, q.xj);
     if constexpr (Periodic) {  // the partner's image nearest i (a zero shift inside the box)
       for (int c = 0; c < Dim; ++c) q.xj.c[c] += gather([&](int m) { return shift[img[b.e[m]]][c]; });
     }
-    columns3<T>(P.velocity.data(), b.i + k, q.vi);
-    columns3<T>(P.velocity.data(), b.j + k, q.vj);
-    columns3<T>(P.omega.data(), b.i + k, q.wi);
-    columns3<T>(P.omega.data(), b.j + k, q.wj);
-    std::uint32_t e8[8];
-    for (int l = 0; l < 8; ++l) e8[l] = b.e[k + l];
-    columns3<T>(shear, e8, q.shear);
-    if constexpr (Rolling) columns3<T>(roll, e8, q.rolling);
-  } else if constexpr (Dim == 2 && simd::lanes<T> == 8) {
-    columns2<T>(P.position.data(), b.i + k, q.xi);
-    columns2<T>(P.position.data(), b.j + k, q.xj);
-    if constexpr (Periodic) {
-      for (int c = 0; c < Dim; ++c) q.xj.c[c] += gather([&](int m) { return shift[img[b.e[m]]][c]; });
-    }
-    columns2<T>(P.velocity.data(), b.i + k, q.vi);
-    columns2<T>(P.velocity.data(), b.j + k, q.vj);
-    std::uint32_t e8[8];
-    for (int l = 0; l < 8; ++l) e8[l] = b.e[k + l];
-    columns2<T>(shear, e8, q.shear);
-    for (int c = 0; c < RD; ++c) {
-      q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
-      q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
-      if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return roll[b.e[m]][c]; });
+    columns<T>(P.velocity.data(), b.i + k, q.vi);
+    columns<T>(P.velocity.data(), b.j + k, q.vj);
+    columns<T>(shear, b.e + k, q.shear);
+    if constexpr (RD == Dim) {  // 3D: the spins are 3-vectors too
+      columns<T>(P.omega.data(), b.i + k, q.wi);
+      columns<T>(P.omega.data(), b.j + k, q.wj);
+      if constexpr (Rolling) columns<T>(roll, b.e + k, q.rolling);
+    } else {
+      for (int c = 0; c < RD; ++c) {
+        q.wi.c[c] = gather([&](int m) { return P.omega[b.i[m]][c]; });
+        q.wj.c[c] = gather([&](int m) { return P.omega[b.j[m]][c]; });
+        if constexpr (Rolling) q.rolling.c[c] = gather([&](int m) { return roll[b.e[m]][c]; });
+      }
     }
   } else
 #endif
