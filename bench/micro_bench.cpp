@@ -204,13 +204,12 @@ void BoundaryUpdate(benchmark::State& state) {
       L.contacts = 3;
     }
   };
-  const ParticleStore<Dim> none;
   const double dt = Dim == 2 ? 4.8e-7 : 1e-3;
   std::uint64_t k = 0;
   for (auto _ : state) {
     set_loads();
     const StepContext ctx{.dt = dt, .index = k++};
-    b->control(w, none, ctx);
+    b->control(w, ctx);
     w.advance(dt);
     b->after_move(w, ctx);
     benchmark::DoNotOptimize(w.node_positions().data());

@@ -166,6 +166,7 @@ int run(const Options& o) {
   const std::uint64_t rebuilds0 = sim.contacts().stats().rebuilds;
   const std::size_t shared0 = sim.contacts().stats().shared_chunks;
   const double pairs0 = sim.contacts().stats().pair_seconds;
+  const double rebuild0 = sim.contacts().stats().rebuild_seconds;
   const Profile profile0 = sim.profile();
   const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
@@ -176,6 +177,7 @@ int run(const Options& o) {
   const double shared_per_step =
       static_cast<double>(sim.contacts().stats().shared_chunks - shared0) / static_cast<double>(o.steps);
   const double pair_sec = sim.contacts().stats().pair_seconds - pairs0;
+  const double rebuild_sec = sim.contacts().stats().rebuild_seconds - rebuild0;
   std::string stages;
   for (std::size_t k = 0; k < kStageNames.size(); ++k) {
     const auto st = static_cast<Stage>(k);
@@ -197,10 +199,10 @@ int run(const Options& o) {
   const double n = static_cast<double>(rows.size());
   fmt::print("rate={:.6g} seconds={:.6g} cpu_share={:.4f} mean_stress={:.9g} coordination={:.4f} rebuilds={} "
              "particles={} steps={} ns_per_particle_step={:.4g} peak_bytes_per_particle={:.1f} "
-             "pair_seconds_thread0={:.4g} shared_chunks_per_step={:.2f}{}\n",
+             "pair_seconds_thread0={:.4g} rebuild_seconds={:.4g} shared_chunks_per_step={:.2f}{}\n",
              n * static_cast<double>(o.steps) / sec, sec, cpu / (sec * o.threads), trace / (Dim * volume),
              2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n, rebuilds, rows.size(), o.steps,
-             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n, pair_sec, shared_per_step, stages);
+             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n, pair_sec, rebuild_sec, shared_per_step, stages);
   return 0;
 }
 

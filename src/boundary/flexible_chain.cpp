@@ -39,7 +39,7 @@ FlexibleChain FlexibleChain::build(Walls<2>& walls, const FlexibleChainSpec& spe
   return b;
 }
 
-void FlexibleChain::control(Walls<2>& w, const ParticleStore<2>&, const StepContext& ctx) {
+void FlexibleChain::control(Walls<2>& w, const StepContext& ctx) {
   const double t = servo.thickness;
   const double v_bottom = w.plane_of(platens.bottom).velocity[1];
   const double v_top = w.plane_of(platens.top).velocity[1];

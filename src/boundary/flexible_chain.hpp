@@ -26,7 +26,7 @@ class FlexibleChain final : public LateralBoundary<2> {
                              ServoSettings servo);
 
   std::string_view kind() const override { return "flexible"; }
-  void control(Walls<2>& walls, const ParticleStore<2>& particles, const StepContext& ctx) override;
+  void control(Walls<2>& walls, const StepContext& ctx) override;
   void after_move(Walls<2>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override {
     for (Chain& c : chains_) a.pod(c.lo), a.pod(c.hi), a.vec(c.x_build), a.vec(c.seg_servo);

@@ -202,7 +202,7 @@ void FlexibleMesh::triangle_lanes(const Walls<3>& walls, std::size_t t, bool her
   }
 }
 
-void FlexibleMesh::control(Walls<3>& walls, const ParticleStore<3>& /*particles*/, const StepContext& ctx) {
+void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
   const std::size_t t_begin = static_cast<std::size_t>(bottom_) * per_ring;
   const std::size_t t_end = static_cast<std::size_t>(top_) * per_ring;

@@ -109,7 +109,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   static double heron_area(const Vec3& a, const Vec3& b, const Vec3& c);
 
   // WallController
-  void control(Walls<3>& walls, const ParticleStore<3>& particles, const StepContext& ctx) override;
+  void control(Walls<3>& walls, const StepContext& ctx) override;
   void after_move(Walls<3>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override {
     a.pod(bottom_), a.pod(top_), a.pod(inverted_pieces), a.pod(eliminated_rings), a.pod(clamped_steps), a.pod(guarded_steps), a.pod(offset_limited_steps),

@@ -29,7 +29,7 @@ double Platens<Dim>::axial_stress(const Walls<Dim>& w) const {
 }
 
 template <int Dim>
-void Platens<Dim>::control(Walls<Dim>& w, const ParticleStore<Dim>&, const StepContext& ctx) {
+void Platens<Dim>::control(Walls<Dim>& w, const StepContext& ctx) {
   Plane<Dim>& bottom = w.plane_of(ids_.bottom);
   Plane<Dim>& top = w.plane_of(ids_.top);
   switch (mode_) {

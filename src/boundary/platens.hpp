@@ -16,7 +16,7 @@ class Platens final : public WallController<Dim> {
 
   Platens(PlatenIds<Dim> ids, const LateralBoundary<Dim>* lateral) : ids_(ids), lateral_(lateral) {}
 
-  void control(Walls<Dim>& walls, const ParticleStore<Dim>& particles, const StepContext& ctx) override;
+  void control(Walls<Dim>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override { a.pod(mode_), a.pod(servo_), a.pod(state_), a.pod(speed_), a.pod(clamped_steps); }
 
   void hold() { mode_ = Mode::Hold; }

@@ -62,7 +62,7 @@ double RigidLateral<Dim>::pressure(const Walls<Dim>& w) const {
 }
 
 template <int Dim>
-void RigidLateral<Dim>::control(Walls<Dim>& w, const ParticleStore<Dim>&, const StepContext& ctx) {
+void RigidLateral<Dim>::control(Walls<Dim>& w, const StepContext& ctx) {
   const double h = height(w);
   bool clamped = false;
   if (!servo_on_) {

@@ -16,7 +16,7 @@ class RigidLateral final : public LateralBoundary<Dim> {
                             std::uint16_t group = 1, std::uint16_t material = 0, int bins = 15);
 
   std::string_view kind() const override { return "rigid"; }
-  void control(Walls<Dim>& walls, const ParticleStore<Dim>& particles, const StepContext& ctx) override;
+  void control(Walls<Dim>& walls, const StepContext& ctx) override;
   void archive(Archive& a) override { a.vec(state_), a.pod(servo_on_), a.pod(this->clamped_steps); }
   double pressure(const Walls<Dim>& w) const override;
   double area(const Walls<Dim>& w) const override;

@@ -642,6 +642,12 @@ void ContactSystem<Dim>::compute_fresh_forces(ParticleStore<Dim>& particles, Wal
   force_pass(particles, walls, ctx, true);
 }
 
+template <int Dim>
+double ContactSystem<Dim>::compute_forces_and_advance(ParticleStore<Dim>& particles, Walls<Dim>& walls,
+                                                      const StepContext& ctx, const IntegratorSettings<Dim>& motion) {
+  return force_pass(particles, walls, ctx, true, &motion);
+}
+
 namespace {
 template <int Dim>
 void clear_forces(ParticleStore<Dim>& p, SlotRange r) {
@@ -653,8 +659,8 @@ void clear_forces(ParticleStore<Dim>& p, SlotRange r) {
 }  // namespace
 
 template <int Dim>
-void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
-                                    bool clear) {
+double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
+                                      bool clear, const IntegratorSettings<Dim>* motion) {
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
   const std::size_t shared_chunks = stats_.shared_chunks;
@@ -667,9 +673,18 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
   walls.clear_loads();
 
   const std::size_t n = particles.size();
+  // Thread t's slots moved on by dt once their forces are final; thread 0 timed.
+  double moving = 0.0;
+  auto advance = [&](int t, SlotRange slots) {
+    if (!motion) return;
+    const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+    advance_slots(particles, *motion, ctx.dt, slots);
+    if (t == 0) moving = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   if (pair_start_.size() != n + 1 || wall_start_.size() != n + 1) {  // no lists for these particles yet
     if (clear) clear_forces(particles, SlotRange{0, n});
-    return;
+    advance(0, SlotRange{0, n});
+    return moving;
   }
   if constexpr (Dim == 3) face_planes(walls);
   const ContactParams& law = settings_.particle;
@@ -722,10 +737,11 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     PassStats pp, wp;
     if (clear) clear_forces(particles, SlotRange{0, n});
     all_rows(SlotRange{0, n}, nullptr, nullptr, pp, wp, true);
+    advance(0, SlotRange{0, n});
     stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
     stats_.sliding = pp.sliding + wp.sliding;
-    return;
+    return moving;
   }
 
   if (halo_.size() < static_cast<std::size_t>(nt)) halo_.resize(static_cast<std::size_t>(nt));
@@ -822,6 +838,9 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
         }
       }
     }
+    // My slots' forces are final, and no thread reads them any more (a pair across blocks is
+    // read before the barrier): they move on, on this core (no stealing: the lines are here).
+    advance(t, own);
   }
   for (int u = 1; u < team; ++u) {
     const auto& buf = thread_loads_[static_cast<std::size_t>(u)];
@@ -835,6 +854,7 @@ void ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& w
     stats_.sliding += a.sliding + b.sliding;
     stats_.shared_chunks += a.shared_chunks;
   }
+  return moving;
 }
 
 namespace {

@@ -34,6 +34,7 @@
 #include "contact/walls.hpp"
 #include "core/parallel.hpp"
 #include "core/types.hpp"
+#include "particles/integrator.hpp"
 #include "particles/particle_store.hpp"
 
 namespace flexdem {
@@ -96,6 +97,15 @@ class ContactSystem {
   /// The same, the particles' forces and moments set to zero first (ParticleStore::clear_forces,
   /// done by each thread for its own slots).
   void compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
+  /// compute_fresh_forces, then the particles moved on by ctx.dt (advance_slots with `motion`)
+  /// in the same team of threads: each thread moves its own slots as soon as their forces are
+  /// final (after the halo merge), while they are still in its cache and without a second
+  /// fork (3D periodic peer case at 2 threads: the step -4 to -5%). The motion of a particle
+  /// does not depend on which thread moves it: the result is the two calls' to the bit.
+  /// Whatever reads the particles must run before or after, not between: the step's
+  /// controllers read the wall loads only. Returns the seconds thread 0 spent moving particles.
+  double compute_forces_and_advance(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
+                                    const IntegratorSettings<Dim>& motion);
 
   void request_rebuild() { stale_ = true; }
   /// Periodic dimensions from now on (the lists are rebuilt on the next update).
@@ -236,7 +246,9 @@ class ContactSystem {
 
   ContactHistory<Dim> pair_history(std::size_t e) const { return {pair_shear_[e], pair_roll_[e]}; }
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
-  void force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear);
+  /// The pass; with `motion`, each thread then advances its own slots (returns thread 0's seconds at it).
+  double force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
+                    const IntegratorSettings<Dim>* motion = nullptr);
   void sort_slots(ParticleStore<Dim>& particles);
   static constexpr std::size_t kFusedRows = 512;  // rows per block of the pair and wall passes (force_pass)
   /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.

@@ -1,6 +1,7 @@
 #include "engine/simulation.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
@@ -71,16 +72,17 @@ void Simulation<Dim>::step() {
     contacts_.refresh(particles_, walls_);  // broad phase (and spatial sort) only when the skin is used up
   }
   {
-    ScopedStage t(profile_, Stage::Forces);
-    contacts_.compute_fresh_forces(particles_, walls_, ctx);  // F(t) from zero, per-piece loads
+    // F(t) from zero and the per-piece loads, then v(t+dt/2) with damping and x(t+dt): one team
+    // of threads, each slot moved as soon as its force is final.
+    const auto t0 = Profile::Clock::now();
+    const double moving = contacts_.compute_forces_and_advance(particles_, walls_, ctx, settings_.motion);
+    const auto moved = std::chrono::duration_cast<Profile::Clock::duration>(std::chrono::duration<double>(moving));
+    profile_.add(Stage::Forces, Profile::Clock::now() - t0 - moved);
+    profile_.add(Stage::Integrate, moved);
   }
   {
     ScopedStage t(profile_, Stage::Control);
-    for (auto& c : controllers_) c->control(walls_, particles_, ctx);  // servo from this step's loads
-  }
-  {
-    ScopedStage t(profile_, Stage::Integrate);
-    advance_particles(particles_, settings_.motion, dt_, settings_.threads);  // v(t+dt/2) with damping, x(t+dt)
+    for (auto& c : controllers_) c->control(walls_, ctx);  // servo from this step's loads (walls only)
   }
   {
     ScopedStage t(profile_, Stage::Walls);

@@ -52,7 +52,8 @@ class Simulation {
     contacts_.set_threads(threads);
   }
 
-  /// Controllers run in the order added, every step after the force pass.
+  /// Controllers run in the order added, every step after the force pass and the particles'
+  /// motion (they see the walls only).
   WallController<Dim>& add_controller(std::unique_ptr<WallController<Dim>> c);
   void remove_controller(const WallController<Dim>* c);
   void clear_controllers() { controllers_.clear(); }
@@ -60,6 +61,8 @@ class Simulation {
   /// Fixes dt and the skin once particles and walls exist. Throws InputError if the
   /// user's dt is above the stable one.
   void initialize();
+  /// One step: the broad phase when the skin is used up; F(t) and the wall loads, then the
+  /// particles moved to x(t + dt) (one team of threads); the controllers; the walls moved.
   void step();
   void run(std::uint64_t steps);
   /// The user's step [s] for the next initialize(); 0: automatic.

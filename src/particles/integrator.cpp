@@ -1,5 +1,6 @@
 #include "particles/integrator.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/parallel.hpp"
@@ -120,6 +121,12 @@ void advance_range(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, doub
 }  // namespace
 
 template <int Dim>
+void advance_slots(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, SlotRange slots) {
+  const std::size_t last = std::min(slots.last, p.n_local);
+  if (slots.first < last) advance_range(p, s, dt, SlotRange{slots.first, last});
+}
+
+template <int Dim>
 void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, int threads) {
   const std::size_t n = p.n_local;
   const int nt = n >= kParallelMin ? resolve_threads(threads) : 1;
@@ -140,6 +147,8 @@ void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, 
   shares.share(thread_index(), team_size(), [&](SlotRange items) { advance_range(p, s, dt, items); });
 }
 
+template void advance_slots<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, SlotRange);
+template void advance_slots<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double, SlotRange);
 template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, int);
 template void advance_particles<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double, int);
 

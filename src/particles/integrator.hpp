@@ -1,5 +1,6 @@
 #pragma once
 // Central difference (leapfrog / velocity Verlet) with PFC local damping.
+#include "core/parallel.hpp"
 #include "particles/particle_store.hpp"
 
 namespace flexdem {
@@ -16,6 +17,13 @@ struct IntegratorSettings {
 template <int Dim>
 void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, int threads = 0);
 
+/// The same for the local slots among `slots`, on the calling thread: what the force pass's
+/// threads call for their own blocks once the forces there are final.
+template <int Dim>
+void advance_slots(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, SlotRange slots);
+
+extern template void advance_slots<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, SlotRange);
+extern template void advance_slots<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double, SlotRange);
 extern template void advance_particles<2>(ParticleStore<2>&, const IntegratorSettings<2>&, double, int);
 extern template void advance_particles<3>(ParticleStore<3>&, const IntegratorSettings<3>&, double, int);
 

@@ -55,7 +55,7 @@ struct Rig {
     if (spec.radius_m == 0.0) spec.radius_m = kR;
     return FlexibleMesh::build(walls, spec, platens, servo_settings());
   }
-  void control(std::uint64_t step = 0) { mesh.control(walls, particles, StepContext{.dt = kDt, .index = step}); }
+  void control(std::uint64_t step = 0) { mesh.control(walls, StepContext{.dt = kDt, .index = step}); }
   void after_move(std::uint64_t step = 0) { mesh.after_move(walls, StepContext{.dt = kDt, .index = step}); }
   std::size_t active_triangles() const {
     std::size_t n = 0;

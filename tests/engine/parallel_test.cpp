@@ -27,9 +27,10 @@ struct Run {
 /// A cloud squeezed between approaching platens inside a box, with rolling resistance and
 /// local damping, so that every pass (pairs, walls, integrator, broad phase) has work.
 /// delayed: this thread sleeps at the start of every force pass (-1: none), so that the other
-/// takes its rows.
+/// takes its rows. separate: the step's parts called one by one (the forces, then
+/// advance_particles), not Simulation::step (which moves the particles in the pass's team).
 template <int Dim>
-Run squeeze(int threads, std::size_t steps, int delayed = -1) {
+Run squeeze(int threads, std::size_t steps, int delayed = -1, bool separate = false) {
   SimulationSettings<Dim> s;
   s.contact.particle = ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3, .rolling_friction = 0.31};
   s.contact.wall = {ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3}};
@@ -60,7 +61,18 @@ Run squeeze(int threads, std::size_t steps, int delayed = -1) {
     sim.walls().add_plane(a);
     sim.walls().add_plane(b);
   }
-  sim.run(steps);
+  if (separate) {
+    sim.initialize();
+    for (std::size_t k = 0; k < steps; ++k) {
+      const StepContext ctx{.dt = sim.dt(), .index = k, .time = static_cast<double>(k) * sim.dt()};
+      sim.contacts().refresh(sim.particles(), sim.walls());
+      sim.contacts().compute_fresh_forces(sim.particles(), sim.walls(), ctx);
+      advance_particles(sim.particles(), s.motion, sim.dt(), threads);
+      sim.walls().advance(sim.dt());
+    }
+  } else {
+    sim.run(steps);
+  }
   Run r;
   const auto& p = sim.particles();
   r.side = side;
@@ -116,6 +128,23 @@ void chunks_taken_by_the_other_thread_change_no_bit() {
 }
 TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit2D) { chunks_taken_by_the_other_thread_change_no_bit<2>(); }
 TEST(Threads, ChunksTakenByTheOtherThreadChangeNoBit3D) { chunks_taken_by_the_other_thread_change_no_bit<3>(); }
+
+/// The step moves each thread's particles in the force pass's team, as soon as their forces
+/// are final: the same bits as the forces and then advance_particles (fails if a slot moves
+/// before the other threads' halo contributions reach it, or while a partner still reads it).
+template <int Dim>
+void forces_and_motion_in_one_team_match_the_two_calls() {
+  for (int threads : {1, 2}) {
+    const Run a = squeeze<Dim>(threads, 120), b = squeeze<Dim>(threads, 120, -1, true);
+    ASSERT_GT(a.rebuilds, 3u);
+    ASSERT_EQ(a.state.size(), b.state.size());
+    EXPECT_EQ(a.id, b.id) << threads << " threads";
+    EXPECT_EQ(std::memcmp(a.state.data(), b.state.data(), a.state.size() * sizeof(double)), 0) << threads << " threads";
+    EXPECT_EQ(std::memcmp(&a.force_sum, &b.force_sum, sizeof(double)), 0) << threads << " threads";
+  }
+}
+TEST(Threads, ForcesAndMotionInOneTeamMatchTheTwoCalls2D) { forces_and_motion_in_one_team_match_the_two_calls<2>(); }
+TEST(Threads, ForcesAndMotionInOneTeamMatchTheTwoCalls3D) { forces_and_motion_in_one_team_match_the_two_calls<3>(); }
 
 /// Work sharing. In a fixed order first: the owner of block 0 takes 5 chunks from the front,
 /// another thread the rest from the back (last first), and then the owner gets none. Then with
