@@ -673,13 +673,13 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
   walls.clear_loads();
 
   const std::size_t n = particles.size();
-  // Thread t's slots moved on by dt once their forces are final; thread 0 timed.
+  // Slots moved on by dt once their forces are final (thread t; thread 0 timed).
   double moving = 0.0;
   auto advance = [&](int t, SlotRange slots) {
     if (!motion) return;
     const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
     advance_slots(particles, *motion, ctx.dt, slots);
-    if (t == 0) moving = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (t == 0) moving += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   if (pair_start_.size() != n + 1 || wall_start_.size() != n + 1) {  // no lists for these particles yet
     if (clear) clear_forces(particles, SlotRange{0, n});
@@ -760,6 +760,7 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
   if (chunks_.size() < shares_.total_chunks()) chunks_ = std::vector<Chunk>(shares_.total_chunks());
   const std::uint64_t epoch = ++epoch_;
   int team = 1;
+  if (motion) motion_shares_.reset(n, nt, 512);
   FLEXDEM_OMP(parallel num_threads(nt))
   {
     const int t = thread_index(), m = team_size();
@@ -838,9 +839,14 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
         }
       }
     }
-    // My slots' forces are final, and no thread reads them any more (a pair across blocks is
-    // read before the barrier): they move on, on this core (no stealing: the lines are here).
-    advance(t, own);
+    // Once every thread has merged, all forces are final and no thread reads a particle any more
+    // (pairs across blocks are read before the first barrier): the slots move on, each thread
+    // its own block and then chunks of the others' (a thread done early takes them: the motion
+    // of a particle does not depend on who moves it).
+    if (motion) {
+      FLEXDEM_OMP(barrier)
+      motion_shares_.share(t, m, [&](SlotRange slots) { advance(t, slots); });
+    }
   }
   for (int u = 1; u < team; ++u) {
     const auto& buf = thread_loads_[static_cast<std::size_t>(u)];

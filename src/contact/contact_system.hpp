@@ -98,9 +98,7 @@ class ContactSystem {
   /// done by each thread for its own slots).
   void compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
   /// compute_fresh_forces, then the particles moved on by ctx.dt (advance_slots with `motion`)
-  /// in the same team of threads: each thread moves its own slots as soon as their forces are
-  /// final (after the halo merge), while they are still in its cache and without a second
-  /// fork (3D periodic peer case at 2 threads: the step -4 to -5%). The motion of a particle
+  /// in the same team of threads, after the halo merge: no second fork. The motion of a particle
   /// does not depend on which thread moves it: the result is the two calls' to the bit.
   /// Whatever reads the particles must run before or after, not between: the step's
   /// controllers read the wall loads only. Returns the seconds thread 0 spent moving particles.
@@ -246,7 +244,7 @@ class ContactSystem {
 
   ContactHistory<Dim> pair_history(std::size_t e) const { return {pair_shear_[e], pair_roll_[e]}; }
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
-  /// The pass; with `motion`, each thread then advances its own slots (returns thread 0's seconds at it).
+  /// The pass; with `motion`, the team then moves the particles (returns thread 0's seconds at it).
   double force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
                     const IntegratorSettings<Dim>* motion = nullptr);
   void sort_slots(ParticleStore<Dim>& particles);
@@ -367,6 +365,7 @@ class ContactSystem {
   std::vector<std::vector<PieceLoad<Dim>>> thread_loads_;
   ChunkShares shares_;
   mutable ChunkShares check_shares_;  // needs_rebuild()'s
+  ChunkShares motion_shares_;        // compute_forces_and_advance()'s motion
   std::vector<Chunk> chunks_;        // every thread's chunks, block after block (ChunkShares::index)
   std::vector<StolenPool> stolen_;   // per thread
   std::uint64_t epoch_ = 0;          // force passes so far (Chunk::ready)
