@@ -114,21 +114,36 @@ std::array<double, Dim * Dim> ContactSystem<Dim>::particle_virial(const Particle
 }
 
 template <int Dim>
-bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
-  if (stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size()) return true;
-  // Displacement plus radius growth (radius expansion) since the lists were built.
-  const std::size_t n = particles.size();
+bool ContactSystem<Dim>::lists_invalid(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
+  return stale_ || walls.version() != walls_version_ || pos_at_build_.size() != particles.size();
+}
+
+template <int Dim>
+void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRange items, double& d2,
+                                     double& grown) const {
   const V* x = particles.position.data();
   const V* x0 = pos_at_build_.data();
   const double* r = particles.radius.data();
   const double* r0 = radius_at_build_.data();
+  for (std::size_t i = items.first; i < items.last; ++i) {
+    d2 = std::max(d2, norm2(x[i] - x0[i]));
+    grown = std::max(grown, r[i] - r0[i]);
+  }
+}
+
+template <int Dim>
+bool ContactSystem<Dim>::skin_used_up(double d2max, double grown, const Walls<Dim>& walls) const {
+  const double dmax = std::sqrt(d2max) + grown;
+  return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
+}
+
+template <int Dim>
+bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
+  if (lists_invalid(particles, walls)) return true;
+  // Displacement plus radius growth (radius expansion) since the lists were built.
+  const std::size_t n = particles.size();
   double d2max = 0.0, grown = 0.0;
-  auto check = [&](SlotRange items, double& d2, double& g) {
-    for (std::size_t i = items.first; i < items.last; ++i) {
-      d2 = std::max(d2, norm2(x[i] - x0[i]));
-      g = std::max(g, r[i] - r0[i]);
-    }
-  };
+  auto check = [&](SlotRange items, double& d2, double& g) { skin_extent(particles, items, d2, g); };
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
   if (nt <= 1) {
     check(SlotRange{0, n}, d2max, grown);
@@ -139,8 +154,7 @@ bool ContactSystem<Dim>::needs_rebuild(const ParticleStore<Dim>& particles, cons
     FLEXDEM_OMP(parallel num_threads(nt) reduction(max : d2max, grown))
     shares.share(thread_index(), team_size(), [&](SlotRange items) { check(items, d2max, grown); });
   }
-  const double dmax = std::sqrt(d2max) + grown;
-  return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
+  return skin_used_up(d2max, grown, walls);
 }
 
 template <int Dim>
@@ -153,6 +167,37 @@ bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>&
 template <int Dim>
 bool ContactSystem<Dim>::refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   if (!needs_rebuild(particles, walls)) return false;
+  refresh_now(particles, walls);
+  return true;
+}
+
+template <int Dim>
+StepWork ContactSystem<Dim>::step(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
+                                  const IntegratorSettings<Dim>& motion) {
+  const std::size_t n = particles.size();
+  const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
+  StepWork w;
+  const double rebuilt0 = stats_.rebuild_seconds;
+  if (nt <= 1 || lists_invalid(particles, walls)) {  // the check on its own (one thread: no fork to save)
+    const auto t0 = std::chrono::steady_clock::now();
+    refresh(particles, walls);
+    w.detect = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    w.moving = force_pass(particles, walls, ctx, true, &motion);
+    return w;
+  }
+  PassTimes t = pass(particles, walls, ctx, true, &motion, true);
+  w.detect = t.checking;
+  w.moving = t.moving;
+  if (t.checked_stale) {  // the skin is used up: rebuild, then the pass (the check done)
+    refresh_now(particles, walls);
+    w.detect += stats_.rebuild_seconds - rebuilt0;
+    w.moving = force_pass(particles, walls, ctx, true, &motion);
+  }
+  return w;
+}
+
+template <int Dim>
+void ContactSystem<Dim>::refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   const auto t0 = std::chrono::steady_clock::now();
   if (periodic_.any()) {
     // Centres back into the box (history is by identity: the image code changes, not the pair).
@@ -174,7 +219,6 @@ bool ContactSystem<Dim>::refresh(ParticleStore<Dim>& particles, Walls<Dim>& wall
   if (sorted) sort_slots(particles);
   rebuild(particles, walls, sorted);
   stats_.rebuild_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return true;
 }
 
 template <int Dim>
@@ -661,6 +705,21 @@ void clear_forces(ParticleStore<Dim>& p, SlotRange r) {
 template <int Dim>
 double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
                                       bool clear, const IntegratorSettings<Dim>* motion) {
+  return pass(particles, walls, ctx, clear, motion, false).moving;
+}
+
+template <int Dim>
+typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::pass(ParticleStore<Dim>& particles, Walls<Dim>& walls,
+                                                                const StepContext& ctx, bool clear,
+                                                                const IntegratorSettings<Dim>* motion, bool check) {
+  PassTimes times;
+  if (check && (particles.size() < kParallelMin || resolve_threads(threads_) <= 1 || lists_invalid(particles, walls))) {
+    check = false;  // no team to check in: on its own, before the pass
+    if (needs_rebuild(particles, walls)) {
+      times.checked_stale = true;
+      return times;
+    }
+  }
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
   const std::size_t shared_chunks = stats_.shared_chunks;
@@ -684,7 +743,8 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
   if (pair_start_.size() != n + 1 || wall_start_.size() != n + 1) {  // no lists for these particles yet
     if (clear) clear_forces(particles, SlotRange{0, n});
     advance(0, SlotRange{0, n});
-    return moving;
+    times.moving = moving;
+    return times;
   }
   if constexpr (Dim == 3) face_planes(walls);
   const ContactParams& law = settings_.particle;
@@ -741,7 +801,8 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
     stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
     stats_.sliding = pp.sliding + wp.sliding;
-    return moving;
+    times.moving = moving;
+    return times;
   }
 
   if (halo_.size() < static_cast<std::size_t>(nt)) halo_.resize(static_cast<std::size_t>(nt));
@@ -761,93 +822,120 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
   const std::uint64_t epoch = ++epoch_;
   int team = 1;
   if (motion) motion_shares_.reset(n, nt, 512);
+  if (check) {
+    check_shares_.reset(n, nt, 2048);
+    if (extent_.size() < static_cast<std::size_t>(nt)) extent_.resize(static_cast<std::size_t>(nt));
+  }
   FLEXDEM_OMP(parallel num_threads(nt))
   {
     const int t = thread_index(), m = team_size();
-    if (t == 0) team = m;
-    const SlotRange own = block(t, n, m);
-    // Other threads write my slots only through their halos: no barrier needed here. Walls:
-    // each thread its own rows, loads into its own buffer (thread 0: the walls').
-    if (clear) clear_forces(particles, own);
-    PieceLoad<Dim>* loads = nullptr;
-    if (t > 0) {
-      auto& buf = thread_loads_[static_cast<std::size_t>(t)];
-      buf.assign(walls.piece_count(), PieceLoad<Dim>{});
-      loads = buf.data();
-    }
-    Halo* halo = &halo_[static_cast<std::size_t>(t)];
-    PassStats& my_pp = pp[static_cast<std::size_t>(t)];
-    PassStats& my_wp = wp[static_cast<std::size_t>(t)];
-    if (m != nt) {  // a smaller team than asked for: the blocks as they fall
-      all_rows(own, halo, loads, my_pp, my_wp, t == 0);
-    } else {
-      std::size_t w = static_cast<std::size_t>(
-          std::lower_bound(wall_rows_.begin(), wall_rows_.end(), own.first,
-                           [](const WallRow& r, std::size_t slot) { return r.slot < slot; }) -
-          wall_rows_.begin());
-      auto walls_of = [&](SlotRange rows) {  // a chunk's wall contacts, after its pairs
-        std::size_t w_end = w;
-        while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
-        if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
-        w = w_end;
-      };
-      // My chunks from the front, while no other thread has taken them from the back.
-      if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
-      std::size_t c = 0;  // my chunks are taken in order: the c-th from the front is chunk c
-      for (std::size_t taken; shares_.take_front(t, taken); ++c) {
-        const SlotRange rows = shares_.items(t, c);
-        const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
-        pair_rows(rows, own, halo, my_pp);
-        if (t == 0) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        walls_of(rows);
-      }
-      // The rest were taken: their forces applied here, in order, as they become ready.
-      for (; c < shares_.chunks(t); ++c) {
-        Chunk& ch = chunks_[shares_.index(t, c)];
-        for (int spins = 0; ch.ready.load(std::memory_order_acquire) != epoch; ++spins) spin_wait(spins);
-        apply_stolen(particles, ch.head, own, halo);
-        walls_of(shares_.items(t, c));
-      }
-      // Then the others' chunks, from the back of their blocks.
-      StolenPool& pool = stolen_[static_cast<std::size_t>(t)];
-      pool.used = 0;
-      for (int d = 1; d < m; ++d) {
-        const int u = (t + d) % m;
-        for (std::size_t taken; shares_.take_back(u, taken);) {
-          StolenList list{&pool};
-          pair_rows(shares_.items(u, taken), block(u, n, m), nullptr, my_pp, &list);
-          Chunk& ch = chunks_[shares_.index(u, taken)];
-          ch.head = list.head;
-          ch.ready.store(epoch, std::memory_order_release);
-          ++my_pp.shared_chunks;
-        }
-      }
-    }
-    FLEXDEM_OMP(barrier)
-    // Halo contributions to my slots, in thread order (the chunks written this pass).
-    for (int u = 0; u < m; ++u) {
-      if (u == t) continue;
-      Halo& h = halo_[static_cast<std::size_t>(u)];
-      if (own.first >= own.last) continue;
-      for (std::size_t c = own.first / Halo::kChunk; c <= (own.last - 1) / Halo::kChunk; ++c) {
-        if (!h.touched[c]) continue;
-        const std::size_t first = std::max(own.first, c * Halo::kChunk);
-        const std::size_t last = std::min(own.last, (c + 1) * Halo::kChunk);
-        for (std::size_t k = first; k < last; ++k) {
-          particles.force[k] += h.force[k];
-          particles.moment[k] += h.moment[k];
-        }
-      }
-    }
-    // Once every thread has merged, all forces are final and no thread reads a particle any more
-    // (pairs across blocks are read before the first barrier): the slots move on, each thread
-    // its own block and then chunks of the others' (a thread done early takes them: the motion
-    // of a particle does not depend on who moves it).
-    if (motion) {
+    // The skin check first, in this team (when the step asks): every thread reads the maxima of
+    // all, in thread order, and so takes the same decision; a used-up skin ends the pass here.
+    bool skip = false;
+    if (check) {
+      const auto c0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+      Extent& mine = extent_[static_cast<std::size_t>(t)];
+      mine = Extent{};
+      check_shares_.share(t, m, [&](SlotRange items) { skin_extent(particles, items, mine.d2, mine.grown); });
       FLEXDEM_OMP(barrier)
-      motion_shares_.share(t, m, [&](SlotRange slots) { advance(t, slots); });
+      double d2 = 0.0, grown = 0.0;
+      for (int u = 0; u < m; ++u) {
+        d2 = std::max(d2, extent_[static_cast<std::size_t>(u)].d2);
+        grown = std::max(grown, extent_[static_cast<std::size_t>(u)].grown);
+      }
+      skip = skin_used_up(d2, grown, walls);
+      if (t == 0) {
+        times.checking = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
+        times.checked_stale = skip;
+      }
+    }
+    if (!skip) {
+      if (t == 0) team = m;
+      const SlotRange own = block(t, n, m);
+      // Other threads write my slots only through their halos: no barrier needed here. Walls:
+      // each thread its own rows, loads into its own buffer (thread 0: the walls').
+      if (clear) clear_forces(particles, own);
+      PieceLoad<Dim>* loads = nullptr;
+      if (t > 0) {
+        auto& buf = thread_loads_[static_cast<std::size_t>(t)];
+        buf.assign(walls.piece_count(), PieceLoad<Dim>{});
+        loads = buf.data();
+      }
+      Halo* halo = &halo_[static_cast<std::size_t>(t)];
+      PassStats& my_pp = pp[static_cast<std::size_t>(t)];
+      PassStats& my_wp = wp[static_cast<std::size_t>(t)];
+      if (m != nt) {  // a smaller team than asked for: the blocks as they fall
+        all_rows(own, halo, loads, my_pp, my_wp, t == 0);
+      } else {
+        std::size_t w = static_cast<std::size_t>(
+            std::lower_bound(wall_rows_.begin(), wall_rows_.end(), own.first,
+                             [](const WallRow& r, std::size_t slot) { return r.slot < slot; }) -
+            wall_rows_.begin());
+        auto walls_of = [&](SlotRange rows) {  // a chunk's wall contacts, after its pairs
+          std::size_t w_end = w;
+          while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
+          if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
+          w = w_end;
+        };
+        // My chunks from the front, while no other thread has taken them from the back.
+        if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
+        std::size_t c = 0;  // my chunks are taken in order: the c-th from the front is chunk c
+        for (std::size_t taken; shares_.take_front(t, taken); ++c) {
+          const SlotRange rows = shares_.items(t, c);
+          const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+          pair_rows(rows, own, halo, my_pp);
+          if (t == 0) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          walls_of(rows);
+        }
+        // The rest were taken: their forces applied here, in order, as they become ready.
+        for (; c < shares_.chunks(t); ++c) {
+          Chunk& ch = chunks_[shares_.index(t, c)];
+          for (int spins = 0; ch.ready.load(std::memory_order_acquire) != epoch; ++spins) spin_wait(spins);
+          apply_stolen(particles, ch.head, own, halo);
+          walls_of(shares_.items(t, c));
+        }
+        // Then the others' chunks, from the back of their blocks.
+        StolenPool& pool = stolen_[static_cast<std::size_t>(t)];
+        pool.used = 0;
+        for (int d = 1; d < m; ++d) {
+          const int u = (t + d) % m;
+          for (std::size_t taken; shares_.take_back(u, taken);) {
+            StolenList list{&pool};
+            pair_rows(shares_.items(u, taken), block(u, n, m), nullptr, my_pp, &list);
+            Chunk& ch = chunks_[shares_.index(u, taken)];
+            ch.head = list.head;
+            ch.ready.store(epoch, std::memory_order_release);
+            ++my_pp.shared_chunks;
+          }
+        }
+      }
+      FLEXDEM_OMP(barrier)
+      // Halo contributions to my slots, in thread order (the chunks written this pass).
+      for (int u = 0; u < m; ++u) {
+        if (u == t) continue;
+        Halo& h = halo_[static_cast<std::size_t>(u)];
+        if (own.first >= own.last) continue;
+        for (std::size_t c = own.first / Halo::kChunk; c <= (own.last - 1) / Halo::kChunk; ++c) {
+          if (!h.touched[c]) continue;
+          const std::size_t first = std::max(own.first, c * Halo::kChunk);
+          const std::size_t last = std::min(own.last, (c + 1) * Halo::kChunk);
+          for (std::size_t k = first; k < last; ++k) {
+            particles.force[k] += h.force[k];
+            particles.moment[k] += h.moment[k];
+          }
+        }
+      }
+      // Once every thread has merged, all forces are final and no thread reads a particle any more
+      // (pairs across blocks are read before the first barrier): the slots move on, each thread
+      // its own block and then chunks of the others' (a thread done early takes them: the motion
+      // of a particle does not depend on who moves it).
+      if (motion) {
+        FLEXDEM_OMP(barrier)
+        motion_shares_.share(t, m, [&](SlotRange slots) { advance(t, slots); });
+      }
     }
   }
+  if (times.checked_stale) return times;
   for (int u = 1; u < team; ++u) {
     const auto& buf = thread_loads_[static_cast<std::size_t>(u)];
     for (PieceId p = 0; p < buf.size(); ++p) walls.load(p).merge(buf[p]);
@@ -860,7 +948,8 @@ double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>&
     stats_.sliding += a.sliding + b.sliding;
     stats_.shared_chunks += a.shared_chunks;
   }
-  return moving;
+  times.moving = moving;
+  return times;
 }
 
 namespace {

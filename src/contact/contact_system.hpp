@@ -62,6 +62,12 @@ struct ContactSettings {
   bool spatial_sort = true;           // refresh(): local slots put in cell order at each rebuild
 };
 
+/// What ContactSystem::step spent, on thread 0 when threaded [s].
+struct StepWork {
+  double detect = 0.0;  // the skin check, and the rebuild when there was one
+  double moving = 0.0;  // the particles' motion
+};
+
 /// Counts and sums of the last force pass.
 struct ContactStats {
   std::size_t particle_contacts = 0;   // touching particle-particle contacts
@@ -97,6 +103,11 @@ class ContactSystem {
   /// The same, the particles' forces and moments set to zero first (ParticleStore::clear_forces,
   /// done by each thread for its own slots).
   void compute_fresh_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
+  /// The contacts' part of a step: refresh(), then compute_forces_and_advance(), with the skin
+  /// check in the pass's team of threads (one fork for the step while the lists hold; the same
+  /// decision, and so the same results to the bit, as the two calls).
+  StepWork step(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
+                const IntegratorSettings<Dim>& motion);
   /// compute_fresh_forces, then the particles moved on by ctx.dt (advance_slots with `motion`)
   /// in the same team of threads, after the halo merge: no second fork. The motion of a particle
   /// does not depend on which thread moves it: the result is the two calls' to the bit.
@@ -244,6 +255,22 @@ class ContactSystem {
 
   ContactHistory<Dim> pair_history(std::size_t e) const { return {pair_shear_[e], pair_roll_[e]}; }
   void rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built);
+  /// refresh() once the check has said so: centres wrapped, slots sorted, lists rebuilt.
+  void refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// The lists cannot be used whatever the displacements: stale, the walls' topology changed, slots added.
+  bool lists_invalid(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const;
+  /// The largest squared displacement and radius growth since the build over `items`, into d2 and grown.
+  void skin_extent(const ParticleStore<Dim>& particles, SlotRange items, double& d2, double& grown) const;
+  /// Whether those (over all slots) use up the skin, with the walls' motion.
+  bool skin_used_up(double d2max, double grown, const Walls<Dim>& walls) const;
+  struct PassTimes {
+    double checking = 0.0, moving = 0.0;  // thread 0's [s]
+    bool checked_stale = false;           // the check found the skin used up: nothing else done
+  };
+  /// force_pass(), with the skin check first in its team when `check` (then nothing else is
+  /// done if the skin is used up).
+  PassTimes pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
+                 const IntegratorSettings<Dim>* motion, bool check);
   /// The pass; with `motion`, the team then moves the particles (returns thread 0's seconds at it).
   double force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
                     const IntegratorSettings<Dim>* motion = nullptr);
@@ -366,6 +393,10 @@ class ContactSystem {
   ChunkShares shares_;
   mutable ChunkShares check_shares_;  // needs_rebuild()'s
   ChunkShares motion_shares_;        // compute_forces_and_advance()'s motion
+  struct alignas(64) Extent {
+    double d2 = 0.0, grown = 0.0;
+  };
+  std::vector<Extent> extent_;       // step()'s check in the pass: per thread
   std::vector<Chunk> chunks_;        // every thread's chunks, block after block (ChunkShares::index)
   std::vector<StolenPool> stolen_;   // per thread
   std::uint64_t epoch_ = 0;          // force passes so far (Chunk::ready)

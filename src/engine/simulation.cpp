@@ -68,17 +68,14 @@ void Simulation<Dim>::step() {
   if (!initialized_) initialize();
   const StepContext ctx{.dt = dt_, .index = step_, .time = time_};
   {
-    ScopedStage t(profile_, Stage::Detect);
-    contacts_.refresh(particles_, walls_);  // broad phase (and spatial sort) only when the skin is used up
-  }
-  {
-    // F(t) from zero and the per-piece loads, then v(t+dt/2) with damping and x(t+dt): one team
-    // of threads, each slot moved as soon as its force is final.
+    // The broad phase (and spatial sort) only when the skin is used up; F(t) from zero and the
+    // per-piece loads; then v(t+dt/2) with damping and x(t+dt): one team of threads for all.
     const auto t0 = Profile::Clock::now();
-    const double moving = contacts_.compute_forces_and_advance(particles_, walls_, ctx, settings_.motion);
-    const auto moved = std::chrono::duration_cast<Profile::Clock::duration>(std::chrono::duration<double>(moving));
-    profile_.add(Stage::Forces, Profile::Clock::now() - t0 - moved);
-    profile_.add(Stage::Integrate, moved);
+    const StepWork w = contacts_.step(particles_, walls_, ctx, settings_.motion);
+    auto span = [](double s) { return std::chrono::duration_cast<Profile::Clock::duration>(std::chrono::duration<double>(s)); };
+    profile_.add(Stage::Detect, span(w.detect));
+    profile_.add(Stage::Forces, Profile::Clock::now() - t0 - span(w.detect) - span(w.moving));
+    profile_.add(Stage::Integrate, span(w.moving));
   }
   {
     ScopedStage t(profile_, Stage::Control);
