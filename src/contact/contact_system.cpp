@@ -182,16 +182,16 @@ StepWork ContactSystem<Dim>::step(ParticleStore<Dim>& particles, Walls<Dim>& wal
     const auto t0 = std::chrono::steady_clock::now();
     refresh(particles, walls);
     w.detect = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    w.moving = force_pass(particles, walls, ctx, true, &motion);
+    w.moving = force_pass(particles, walls, ctx, true, &motion).moving;
     return w;
   }
-  PassTimes t = pass(particles, walls, ctx, true, &motion, true);
+  const PassTimes t = force_pass(particles, walls, ctx, true, &motion, true);
   w.detect = t.checking;
   w.moving = t.moving;
   if (t.checked_stale) {  // the skin is used up: rebuild, then the pass (the check done)
     refresh_now(particles, walls);
     w.detect += stats_.rebuild_seconds - rebuilt0;
-    w.moving = force_pass(particles, walls, ctx, true, &motion);
+    w.moving = force_pass(particles, walls, ctx, true, &motion).moving;
   }
   return w;
 }
@@ -689,7 +689,7 @@ void ContactSystem<Dim>::compute_fresh_forces(ParticleStore<Dim>& particles, Wal
 template <int Dim>
 double ContactSystem<Dim>::compute_forces_and_advance(ParticleStore<Dim>& particles, Walls<Dim>& walls,
                                                       const StepContext& ctx, const IntegratorSettings<Dim>& motion) {
-  return force_pass(particles, walls, ctx, true, &motion);
+  return force_pass(particles, walls, ctx, true, &motion).moving;
 }
 
 namespace {
@@ -703,23 +703,11 @@ void clear_forces(ParticleStore<Dim>& p, SlotRange r) {
 }  // namespace
 
 template <int Dim>
-double ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx,
-                                      bool clear, const IntegratorSettings<Dim>* motion) {
-  return pass(particles, walls, ctx, clear, motion, false).moving;
-}
-
-template <int Dim>
-typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::pass(ParticleStore<Dim>& particles, Walls<Dim>& walls,
-                                                                const StepContext& ctx, bool clear,
-                                                                const IntegratorSettings<Dim>* motion, bool check) {
+typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleStore<Dim>& particles,
+                                                                      Walls<Dim>& walls, const StepContext& ctx,
+                                                                      bool clear, const IntegratorSettings<Dim>* motion,
+                                                                      bool check) {
   PassTimes times;
-  if (check && (particles.size() < kParallelMin || resolve_threads(threads_) <= 1 || lists_invalid(particles, walls))) {
-    check = false;  // no team to check in: on its own, before the pass
-    if (needs_rebuild(particles, walls)) {
-      times.checked_stale = true;
-      return times;
-    }
-  }
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
   const std::size_t shared_chunks = stats_.shared_chunks;
@@ -821,7 +809,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::pass(ParticleStore<Di
   if (chunks_.size() < shares_.total_chunks()) chunks_ = std::vector<Chunk>(shares_.total_chunks());
   const std::uint64_t epoch = ++epoch_;
   int team = 1;
-  if (motion) motion_shares_.reset(n, nt, 512);
+  if (motion) motion_shares_.reset(n, nt, kAdvanceChunk);
   if (check) {
     check_shares_.reset(n, nt, 2048);
     if (extent_.size() < static_cast<std::size_t>(nt)) extent_.resize(static_cast<std::size_t>(nt));

@@ -267,13 +267,11 @@ class ContactSystem {
     double checking = 0.0, moving = 0.0;  // thread 0's [s]
     bool checked_stale = false;           // the check found the skin used up: nothing else done
   };
-  /// force_pass(), with the skin check first in its team when `check` (then nothing else is
-  /// done if the skin is used up).
-  PassTimes pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
-                 const IntegratorSettings<Dim>* motion, bool check);
-  /// The pass; with `motion`, the team then moves the particles (returns thread 0's seconds at it).
-  double force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
-                    const IntegratorSettings<Dim>* motion = nullptr);
+  /// The pass; with `motion`, the team then moves the particles. With `check` (step() only: a
+  /// team of several threads and lists that are valid), the skin check first, in the team; if
+  /// the skin is used up, nothing else is done.
+  PassTimes force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
+                       const IntegratorSettings<Dim>* motion = nullptr, bool check = false);
   void sort_slots(ParticleStore<Dim>& particles);
   static constexpr std::size_t kFusedRows = 512;  // rows per block of the pair and wall passes (force_pass)
   /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.

@@ -141,8 +141,7 @@ void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, 
   // in 0.08 s).
   static thread_local ChunkShares mine;  // the calling thread's: simulations on other threads have theirs
   ChunkShares& shares = mine;            // (the team's threads use this one, not their own)
-  constexpr std::size_t kChunk = 512;
-  shares.reset(n, nt, kChunk);
+  shares.reset(n, nt, kAdvanceChunk);
   FLEXDEM_OMP(parallel num_threads(nt))
   shares.share(thread_index(), team_size(), [&](SlotRange items) { advance_range(p, s, dt, items); });
 }

@@ -17,6 +17,9 @@ struct IntegratorSettings {
 template <int Dim>
 void advance_particles(ParticleStore<Dim>& p, const IntegratorSettings<Dim>& s, double dt, int threads = 0);
 
+/// Particles per chunk when a team shares out their motion (ChunkShares).
+inline constexpr std::size_t kAdvanceChunk = 512;
+
 /// The same for the local slots among `slots`, on the calling thread: what the force pass's
 /// threads call for their own blocks once the forces there are final.
 template <int Dim>
