@@ -14,7 +14,8 @@ the fastest reps, and the steady measure: the shear step in units of the run's o
 time (`pair_seconds_per_10k_steps`: the pair rows of the force passes, timed in the same steps).
 The pairs are the same work in every case (one specimen, one law), so that ratio is what the
 boundary costs, free of the machine's drift between runs (on this VM runs of one case differed by
-up to 40%, in two clusters of speed).
+up to 40%, in two clusters of speed). Of it, the particle-wall contacts are shown apart
+(`wall_row_seconds_per_10k_steps`, in the same units): where a mesh's extra cost goes.
 Results: bench/results/boundary-overhead-<stamp>.csv. No VTK, no plots, no checkpoints.
 """
 import argparse
@@ -75,7 +76,7 @@ def main():
     with open(out_csv, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["dim", "case", "rep", "seconds_per_10k_steps", "pair_seconds_per_10k_steps", "shear_steps",
-                    "particles", "load1"])
+                    "particles", "load1", "wall_row_seconds_per_10k_steps"])
         for dim in [int(d) for d in args.dims.split(",")]:
             config = ROOT / "configs" / f"{'biaxial' if dim == 2 else 'triaxial'}-{args.preset}.toml"
             specimen = Path(getattr(args, f"specimen_{dim}d")) if getattr(args, f"specimen_{dim}d") else None
@@ -91,23 +92,27 @@ def main():
                                     args.threads)
                     load = os.getloadavg()[0]
                     step, pairs = s["seconds_per_10k_steps"], s["pair_seconds_per_10k_steps"]
-                    rows.append((dim, name, step, step / pairs))
+                    walls = s["wall_row_seconds_per_10k_steps"]
+                    rows.append((dim, name, step, step / pairs, walls / pairs))
                     w.writerow([dim, name, rep, f"{step:.6g}", f"{pairs:.6g}", s["shear_steps"],
-                                s["n_particles"], f"{load:.2f}"])
+                                s["n_particles"], f"{load:.2f}", f"{walls:.6g}"])
                     f.flush()
                     print(f"  {dim}D {name:<18} rep {rep}: {step:.4g} s / 10k steps, {step / pairs:.4f} x the "
-                          f"particle pairs ({s['shear_steps']} shear steps, load {load:.2f})", flush=True)
+                          f"particle pairs, of it particle-wall {walls / pairs:.4f} ({s['shear_steps']} shear steps, "
+                          f"load {load:.2f})", flush=True)
     print("\nseconds per 10,000 shear steps (median, fastest rep) and the step in units of the same run's\n"
-          "particle-pair time (median), each as a ratio to the rigid boundary")
+          "particle-pair time (median), each as a ratio to the rigid boundary; of it the particle-wall\n"
+          "contacts (and the triangles' planes), in the same units")
     for dim in sorted({r[0] for r in rows}):
         times = lambda name, k=2: [r[k] for r in rows if r[0] == dim and r[1] == name]
         base_med, base_min = statistics.median(times("rigid")), min(times("rigid"))
-        base_rel = statistics.median(times("rigid", 3))
+        base_rel, base_walls = statistics.median(times("rigid", 3)), statistics.median(times("rigid", 4))
         for name, _ in cases(dim):
             med, low, rel = statistics.median(times(name)), min(times(name)), statistics.median(times(name, 3))
             print(f"  {dim}D {name:<18} median {med:7.4g} s x {med / base_med:.3f}   fastest {low:7.4g} s x "
                   f"{low / base_min:.3f}   per pair time {rel:.4f} x {rel / base_rel:.3f} "
-                  f"({100 * (rel / base_rel - 1):+.1f}%)")
+                  f"({100 * (rel / base_rel - 1):+.1f}%), particle-wall {statistics.median(times(name, 4)):.4f} "
+                  f"({statistics.median(times(name, 4)) - base_walls:+.4f})")
     print(f"\nruns: {out_csv}")
 
 

@@ -1,6 +1,7 @@
 #include "contact/contact_system.hpp"
 
 #include "contact/pair_kernel.hpp"
+#include "core/profile.hpp"
 
 #include <algorithm>
 #include <thread>
@@ -181,7 +182,7 @@ StepWork ContactSystem<Dim>::step(ParticleStore<Dim>& particles, Walls<Dim>& wal
   if (nt <= 1 || lists_invalid(particles, walls)) {  // the check on its own (one thread: no fork to save)
     const auto t0 = std::chrono::steady_clock::now();
     refresh(particles, walls);
-    w.detect = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    w.detect = seconds_since(t0);
     w.moving = force_pass(particles, walls, ctx, true, &motion).moving;
     return w;
   }
@@ -218,7 +219,7 @@ void ContactSystem<Dim>::refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& 
   const bool sorted = settings_.spatial_sort && particles.n_local > 1;
   if (sorted) sort_slots(particles);
   rebuild(particles, walls, sorted);
-  stats_.rebuild_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  stats_.rebuild_seconds += seconds_since(t0);
 }
 
 template <int Dim>
@@ -710,12 +711,14 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   PassTimes times;
   const std::size_t rebuilds = stats_.rebuilds;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
+  const double wall_row_seconds = stats_.wall_row_seconds;
   const std::size_t shared_chunks = stats_.shared_chunks;
   stats_ = ContactStats{};
   stats_.shared_chunks = shared_chunks;
   stats_.rebuilds = rebuilds;
   stats_.rebuild_seconds = rebuild_seconds;
   stats_.pair_seconds = pair_seconds;
+  stats_.wall_row_seconds = wall_row_seconds;
   force_sum_stale_ = true;
   walls.clear_loads();
 
@@ -726,7 +729,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
     if (!motion) return;
     const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
     advance_slots(particles, *motion, ctx.dt, slots);
-    if (t == 0) moving += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (t == 0) moving += seconds_since(t0);
   };
   if (pair_start_.size() != n + 1 || wall_start_.size() != n + 1) {  // no lists for these particles yet
     if (clear) clear_forces(particles, SlotRange{0, n});
@@ -734,7 +737,11 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
     times.moving = moving;
     return times;
   }
-  if constexpr (Dim == 3) face_planes(walls);
+  if constexpr (Dim == 3) {
+    const auto t0 = std::chrono::steady_clock::now();
+    face_planes(walls);
+    stats_.wall_row_seconds += seconds_since(t0);
+  }
   const ContactParams& law = settings_.particle;
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   const bool periodic = !pair_img_.empty();
@@ -772,10 +779,14 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
       const SlotRange rows{first, std::min(own.last, first + step)};
       const auto t0 = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
       pair_rows(rows, own, halo, pp);
-      if (timed) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (timed) stats_.pair_seconds += seconds_since(t0);
       std::size_t w_end = w;
       while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
-      if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, wp);
+      if (w_end > w) {
+        const auto t1 = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+        wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, wp);
+        if (timed) stats_.wall_row_seconds += seconds_since(t1);
+      }
       w = w_end;
     }
   };
@@ -833,7 +844,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
       }
       skip = skin_used_up(d2, grown, walls);
       if (t == 0) {
-        times.checking = std::chrono::duration<double>(std::chrono::steady_clock::now() - c0).count();
+        times.checking = seconds_since(c0);
         times.checked_stale = skip;
       }
     }
@@ -862,7 +873,11 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
         auto walls_of = [&](SlotRange rows) {  // a chunk's wall contacts, after its pairs
           std::size_t w_end = w;
           while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
-          if (w_end > w) wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
+          if (w_end > w) {
+            const auto t1 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+            wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
+            if (t == 0) stats_.wall_row_seconds += seconds_since(t1);
+          }
           w = w_end;
         };
         // My chunks from the front, while no other thread has taken them from the back.
@@ -872,7 +887,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
           const SlotRange rows = shares_.items(t, c);
           const auto t0 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
           pair_rows(rows, own, halo, my_pp);
-          if (t == 0) stats_.pair_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          if (t == 0) stats_.pair_seconds += seconds_since(t0);
           walls_of(rows);
         }
         // The rest were taken: their forces applied here, in order, as they become ready.
@@ -1283,8 +1298,9 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     more_loads(add_load);
   };
   auto no_more = [](auto&&) {};
-  auto clear = [&](std::uint32_t e) {
-    wall_hist_[e] = ContactHistory<Dim>{};
+  auto clear = [&](std::uint32_t e) {  // history written only where there is one: most never touched
+    ContactHistory<Dim>& h = wall_hist_[e];
+    if (norm2(h.shear_force) != 0.0 || norm2(h.rolling_moment) != 0.0) h = ContactHistory<Dim>{};
     wall_fn_[e] = 0.0;
   };
 
@@ -1295,9 +1311,19 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
        it != last; ++it) {
     const std::size_t i = it->slot;
     const std::uint32_t b = it->first, e_end = it->last;
-    // The mass of the row 4 on: the pair pass without damping never reads it, so it is not in
-    // cache (in-process A/B, 3D presets: wall rows -2 to -8%, rigid and WRA alike).
-    __builtin_prefetch(&P.mass[it[std::min<std::ptrdiff_t>(4, last - it - 1)].slot]);
+    // The row 4 on: its mass (the pair pass without damping never reads it, so it is not in
+    // cache: in-process A/B, 3D presets, wall rows -2 to -8%, rigid and WRA alike), what the
+    // contact law reads and writes of its particle, and its first history (wall rows -2 to -3%
+    // more, WRA).
+    {
+      const WallRow& ahead = it[std::min<std::ptrdiff_t>(4, last - it - 1)];
+      __builtin_prefetch(&P.mass[ahead.slot]);
+      __builtin_prefetch(&P.velocity[ahead.slot]);
+      __builtin_prefetch(&P.omega[ahead.slot]);
+      __builtin_prefetch(&P.force[ahead.slot], 1);
+      __builtin_prefetch(&P.moment[ahead.slot], 1);
+      __builtin_prefetch(&wall_hist_[ahead.first], 1);
+    }
     const double r = P.radius[i];
     const V x = P.position[i];
     if (!it->meshed) {
@@ -1505,7 +1531,12 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         vwall = V{};
         for (int k = 0; k < Dim; ++k) vwall += c.cp.weights[k] * W.node_velocity(pc.nodes[k]);
       }
-      apply(i, e, x, r, c.distance, nrm, vwall, settings_.wall[pc.material], 1.0 / c.shares, [&](auto& add_load) {
+      const ContactParams& law = settings_.wall[pc.material];
+      if (c.shares == 1) {  // nothing merged into it
+        apply(i, e, x, r, c.distance, nrm, vwall, law, 1.0, no_more);
+        continue;
+      }
+      apply(i, e, x, r, c.distance, nrm, vwall, law, 1.0 / c.shares, [&](auto& add_load) {
         for (std::size_t o = 0; o < cand.size(); ++o)
           if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
       });

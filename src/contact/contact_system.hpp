@@ -78,6 +78,8 @@ struct ContactStats {
   double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting included)
   double pair_seconds = 0.0;           // [s] wall-clock time of the particle pairs in the force passes
                                        //     since the start (thread 0's rows when threaded)
+  double wall_row_seconds = 0.0;       // [s] the same for the particle-wall contacts (the triangles'
+                                       //     planes of each pass included)
   std::size_t shared_chunks = 0;       // chunks of rows whose pairs a thread other than their owner
                                        //     evaluated, since the start (threaded passes)
 };

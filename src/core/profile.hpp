@@ -28,6 +28,11 @@ class Profile {
   std::array<double, static_cast<std::size_t>(Stage::Count)> seconds_{};
 };
 
+/// Seconds from t0 to now.
+inline double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 /// Adds the time until the end of scope to one stage.
 class ScopedStage {
  public:

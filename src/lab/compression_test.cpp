@@ -406,7 +406,7 @@ class Runner {
     replace_left_ = rigid_->position(sim_.walls(), -1);
     install_flexible(true);
     stage_ = "consolidate";
-    equilibrate(spec_.reequilibrate_steps, false);
+    summary_.reequilibrated = equilibrate(spec_.reequilibrate_steps, false);
   }
 
   void begin_shear() {
@@ -444,6 +444,7 @@ class Runner {
   RunEnd shear() {
     const auto start = Clock::now();
     const double pairs_before = sim_.contacts().stats().pair_seconds;
+    const double walls_before = sim_.contacts().stats().wall_row_seconds;
     const std::uint64_t first = sim_.step_index();
     constexpr std::uint64_t kCheckpointWait = 20000;
     std::uint64_t due_since = 0;
@@ -502,10 +503,12 @@ class Runner {
     summary_.shear_steps = sim_.step_index() - shear_first_step_;
     shear_seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
     shear_pair_seconds_ += sim_.contacts().stats().pair_seconds - pairs_before;
+    shear_wall_row_seconds_ += sim_.contacts().stats().wall_row_seconds - walls_before;
     const std::uint64_t timed = sim_.step_index() - first;
     const double per_10k = timed ? 1e4 / static_cast<double>(summary_.shear_steps) : 0.0;
     summary_.seconds_per_10k_steps = shear_seconds_ * per_10k;
     summary_.pair_seconds_per_10k_steps = shear_pair_seconds_ * per_10k;
+    summary_.wall_row_seconds_per_10k_steps = shear_wall_row_seconds_ * per_10k;
     summary_.sigma3_mean_shear = sigma3_rows_ ? sigma3_sum_ / static_cast<double>(sigma3_rows_) : 0.0;
     summary_.final_volumetric_strain = last.volumetric_strain;
     remove_checkpoints(dir_);  // finished: nothing to resume
@@ -552,7 +555,7 @@ class Runner {
     a.pod(h0_), a.pod(v0_), a.pod(strain_rate_);
     a.pod(consolidated_), a.pod(summary_), a.pod(table2_start_);
     a.pod(sigma3_sum_), a.pod(sigma3_rows_), a.pod(next_snapshot_), a.pod(snapshots_), a.pod(shear_first_step_);
-    a.pod(shear_seconds_), a.pod(shear_pair_seconds_);
+    a.pod(shear_seconds_), a.pod(shear_pair_seconds_), a.pod(shear_wall_row_seconds_);
     a.pod(servo_bad_), a.pod(peaks_), a.pod(peak_bound_);
     a.str(peaks_stage_);
     a.str(log_);
@@ -875,7 +878,8 @@ class Runner {
     const auto& pr = sim_.profile();
     for (std::size_t s = 0; s < static_cast<std::size_t>(Stage::Count); ++s)
       log_ += fmt::format("profile: {:<10} {:.3f} s\n", kStageNames[s], pr.seconds(static_cast<Stage>(s)));
-    log_ += fmt::format("profile: of forces, particle pairs {:.3f} s{}\n", sim_.contacts().stats().pair_seconds,
+    log_ += fmt::format("profile: of forces, particle pairs {:.3f} s, particle-wall {:.3f} s{}\n",
+                        sim_.contacts().stats().pair_seconds, sim_.contacts().stats().wall_row_seconds,
                         resolve_threads(sim_.settings().threads) > 1 ? " (thread 0's rows)" : "");
     log_ += fmt::format("profile: of detect, {} neighbour list rebuilds {:.3f} s\n", sim_.contacts().stats().rebuilds,
                         sim_.contacts().stats().rebuild_seconds);
@@ -902,9 +906,11 @@ class Runner {
         .set("shear_steps", summary_.shear_steps)
         .set("seconds_per_10k_steps", summary_.seconds_per_10k_steps)
         .set("pair_seconds_per_10k_steps", summary_.pair_seconds_per_10k_steps)
+        .set("wall_row_seconds_per_10k_steps", summary_.wall_row_seconds_per_10k_steps)
         .set("inertial_number_max", summary_.inertial_number_max)
         .set("porosity_after_consolidation", summary_.porosity_after_consolidation)
         .set("consolidation_converged", consolidated_)
+        .set("reequilibration_converged", summary_.reequilibrated)
         .set("boundary_bulge", summary_.bulge)
         .set("layers", spec_.layers)
         .set("nodes_per_ring", spec_.nodes_per_ring)
@@ -961,7 +967,8 @@ class Runner {
   std::uint64_t series_cursor_ = 0, pieces_cursor_ = 0;
   bool checkpoint_due_ = false, checkpointed_ = false;
   double replace_position_ = 0.0, replace_left_ = 0.0;  // lateral walls at replacement [m]
-  double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0, shear_pair_seconds_ = 0.0;
+  double sigma3_sum_ = 0.0, next_snapshot_ = 0.0, shear_seconds_ = 0.0, shear_pair_seconds_ = 0.0,
+         shear_wall_row_seconds_ = 0.0;
   std::size_t sigma3_rows_ = 0;
   std::uint64_t shear_first_step_ = 0;
   std::vector<double> snapshot_times_;

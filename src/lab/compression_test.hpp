@@ -97,11 +97,13 @@ struct CompressionSummary {
   std::uint64_t steps = 0, shear_steps = 0;
   double seconds_per_10k_steps = 0.0;
   double pair_seconds_per_10k_steps = 0.0;  // of which the particle pairs (ContactStats::pair_seconds)
+  double wall_row_seconds_per_10k_steps = 0.0;  // and the particle-wall contacts (wall_row_seconds)
   double inertial_number_max = 0.0;
   double porosity_after_consolidation = 0.0;
   double bulge = 0.0;                  // max - min outward displacement of the boundary nodes [m]
   std::size_t folded_pieces_max = 0;   // 3D mesh: triangles folded over their neighbours (max over the run)
   bool consolidated = false;           // every wall reached the tolerance
+  bool reequilibrated = true;          // flexible: the same after the replacement (rigid: nothing to do)
   std::size_t active_pieces = 0;       // 2D chain: segments left at the end
 };
 

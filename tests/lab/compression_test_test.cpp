@@ -110,9 +110,14 @@ TEST(TriaxialSmall, WallRingAlgorithmHoldsSigma3AndLosesNoParticle) {
   const LabRun r = run_preset("triaxial-small.toml", "triaxial_wra",
                            {"specimen.count=800", "test.target_strain=0.02", "test.inertial_number=1e-3"});
   EXPECT_TRUE(r.summary.consolidated);
+  EXPECT_TRUE(r.summary.reequilibrated);  // the rings settled after the replacement too
   EXPECT_EQ(r.summary.escaped_particles, 0u);
   EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.01 * 2e5);
   EXPECT_LT(r.summary.sigma3_piece_std_start, 0.01 * 2e5);
+  // the membrane's contacts are timed apart from the pairs, within the step's time
+  EXPECT_GT(r.summary.wall_row_seconds_per_10k_steps, 0.0);
+  EXPECT_LT(r.summary.wall_row_seconds_per_10k_steps + r.summary.pair_seconds_per_10k_steps,
+            r.summary.seconds_per_10k_steps);
   EXPECT_EQ(r.summary.folded_pieces_max, 0u);
   EXPECT_GT(r.summary.bulge, 0.0);
 }

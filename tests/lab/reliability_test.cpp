@@ -48,7 +48,8 @@ std::string without_clock(const fs::path& file) {
 /// Every result of a finished run that does not depend on the clock.
 std::string results(const fs::path& dir) {
   auto j = read_flat_json(dir / "summary.json");
-  for (const char* k : {"wall_seconds", "seconds_per_10k_steps", "pair_seconds_per_10k_steps"}) j.erase(k);
+  for (const char* k : {"wall_seconds", "seconds_per_10k_steps", "pair_seconds_per_10k_steps",
+                       "wall_row_seconds_per_10k_steps"}) j.erase(k);
   std::string out;
   for (const auto& [k, v] : j) out += k + "=" + v + "\n";
   out += without_clock(dir / "series.csv") + without_clock(dir / "pieces.csv");
