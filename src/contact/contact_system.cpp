@@ -7,6 +7,7 @@
 #include <thread>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 namespace flexdem {
@@ -550,6 +551,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   reserve_for(wall_hist_, near.size());
   reserve_for(wall_fn_, near.size());
   reserve_for(wall_point_, near.size());
+  reserve_for(wall_gap_, near.size());
   counting_csr(n, near, wall_start_, wall_piece_);
   sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
   const std::size_t nw = wall_piece_.size();
@@ -559,11 +561,20 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     bool meshed = false;
     for (std::uint32_t e = wall_start_[k]; e < wall_start_[k + 1]; ++e)
       meshed = meshed || on_nodes(walls.piece(wall_piece_[e]).kind);
-    wall_rows_.push_back({static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1], meshed});
+    wall_rows_.push_back(
+        {static_cast<std::uint32_t>(k), wall_start_[k], wall_start_[k + 1], meshed, particles.position[k],
+         particles.radius[k]});
   }
   wall_hist_.assign(nw, ContactHistory<Dim>{});
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
+  wall_gap_.assign(nw, -std::numeric_limits<double>::infinity());
+  for (const WallRow& row : wall_rows_) {
+    if (!row.meshed) continue;
+    for (std::uint32_t e = row.first; e < row.last; ++e)
+      if (on_nodes(walls.piece(wall_piece_[e]).kind))
+        wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
+  }
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = wall_start_[k], e_end = wall_start_[k + 1];
     if (b == e_end) continue;
@@ -1353,6 +1364,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       continue;
     }
     cand.clear();
+    // How far the row's mesh pieces can have come since the build (wall_gap_), less the centre's
+    // displacement (compared squared), with a margin above the roundoff of the distances: an
+    // entry with a larger gap does not touch, and nothing else of it is read.
+    const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + W.max_motion() + 1e-9 * r;
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
     // whether it touches (one-sided for triangles).
     auto closest = [&](Candidate& c) {
@@ -1394,6 +1409,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         __builtin_prefetch(ahead);
         __builtin_prefetch(ahead + 64);
         __builtin_prefetch(&W.piece(pa));
+      }
+      if (const double g = wall_gap_[e] - slack; g > 0.0 && g * g > moved2) {
+        clear(e);
+        continue;
       }
       const PieceKind kind = W.piece(p).kind;
       double height = 0.0;  // of the centre above a triangle's plane (3D), > 0 outside

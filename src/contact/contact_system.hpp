@@ -318,9 +318,17 @@ class ContactSystem {
   std::vector<ContactHistory<Dim>> wall_hist_;
   std::vector<double> wall_fn_;
   std::vector<V> wall_point_;
+  // Per entry of a mesh piece (segment, triangle): how far the sphere was from touching it at
+  // the build (distance of the centre minus the radius), -inf for other pieces. The distance
+  // moves by no more than the centre's displacement plus the nodes' (the piece's points are
+  // convex combinations of its nodes), so while those and the growth of the radius add up to
+  // less, the entry cannot touch and the pass skips it.
+  std::vector<double> wall_gap_;
   struct WallRow {
     std::uint32_t slot, first, last;  // a slot with candidates and its entries [first, last)
     bool meshed;                      // some of them segments or triangles
+    V x0{};                           // meshed: the centre and the radius at the build (wall_gap_),
+    double r0 = 0.0;                  //   here to be read in row order, not gathered from the slot
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 

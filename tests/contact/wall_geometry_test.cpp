@@ -311,5 +311,37 @@ TEST(BoundedPlane, DiscPlatenTouchesOnlyParticlesAboveIt) {
   EXPECT_NEAR(plane_distance(pl, Vec3{{0.9, 0.9, 0.1}}).distance, 0.1, 1e-15);
 }
 
+TEST(MeshContacts, ASphereBroughtWithinReachBetweenRebuildsByTheNodesItsMotionOrItsGrowthTouches) {
+  // The pass skips a mesh entry while the gap it had at the build is larger than the sphere's
+  // displacement, its growth and the nodes' motion since then. Each of the three closes a gap
+  // of 0.4 skin by 0.45 skin here, within the skin (no rebuild): the sphere must touch by
+  // 0.05 skin, whichever of them moved.
+  enum class Move { Nodes, Sphere, Growth };
+  auto overlap_force = [](Move move) {
+    Simulation<3> sim{SimulationSettings<3>{}};
+    auto& w = sim.walls();
+    const NodeId a = w.add_node(Vec3{{0, 0, 0}}), b = w.add_node(Vec3{{2, 0, 0}}), c = w.add_node(Vec3{{0, 2, 0}});
+    w.add_piece({a, c, b});  // outward -z: the particles at z > 0
+    const double r = 0.1, skin = 0.05;
+    sim.contacts().settings().skin = skin;
+    sim.particles().add(0, Vec3{{0.5, 0.5, r + 0.4 * skin}}, r, 2650.0);
+    sim.initialize();
+    sim.contacts().update(sim.particles(), sim.walls());
+    const double by = 0.45 * skin;
+    if (move == Move::Nodes)
+      for (NodeId n : {a, b, c}) w.set_node_position(n, w.node_position(n) + Vec3{{0, 0, by}});
+    if (move == Move::Sphere) sim.particles().position[0][2] -= by;
+    if (move == Move::Growth) sim.particles().radius[0] += by;
+    EXPECT_FALSE(sim.contacts().needs_rebuild(sim.particles(), sim.walls()));
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+    EXPECT_EQ(sim.contacts().stats().wall_contacts, 1u);
+    return sim.particles().force[0][2] / (sim.contacts().settings().wall[0].kn * skin);
+  };
+  EXPECT_NEAR(overlap_force(Move::Nodes), 0.05, 1e-9);
+  EXPECT_NEAR(overlap_force(Move::Sphere), 0.05, 1e-9);
+  EXPECT_NEAR(overlap_force(Move::Growth), 0.05, 1e-9);
+}
+
 }  // namespace
 }  // namespace flexdem
