@@ -103,6 +103,14 @@ void Integrate(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(p.size()));
 }
 
+/// The per-step check of the Verlet skin (largest displacement and growth since the build).
+template <int Dim>
+void SkinCheck(benchmark::State& state) {
+  auto sim = dense<Dim>("linear", static_cast<int>(state.range(0)), true);
+  for (auto _ : state) benchmark::DoNotOptimize(sim->contacts().needs_rebuild(sim->particles(), sim->walls()));
+  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(sim->particles().size()));
+}
+
 /// `count` particles (r = 1) on a square / line lattice of spacing 2.5 r, each overlapping
 /// the surface z = 0 (2D: y = 0) by 1% of its radius and touching no other particle.
 template <int Dim>
@@ -241,6 +249,8 @@ void register_all() {
     reg("ParticlePass/2D/rrlinear", ParticlePass<2, true>, {t}, kMillisecond);
     reg("Integrate/3D", Integrate<3>, {t}, kMicrosecond);
     reg("Integrate/2D", Integrate<2>, {t}, kMicrosecond);
+    reg("SkinCheck/3D", SkinCheck<3>, {t}, kMicrosecond);
+    reg("SkinCheck/2D", SkinCheck<2>, {t}, kMicrosecond);
     reg("WallPass/3D/plane", WallPassPlane<3>, {t}, kMicrosecond);
     reg("WallPass/2D/plane", WallPassPlane<2>, {t}, kMicrosecond);
     reg("WallPass/3D/triangle", WallPassMesh<3>, {t}, kMicrosecond);

@@ -127,10 +127,23 @@ void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRa
   const V* x0 = pos_at_build_.data();
   const double* r = particles.radius.data();
   const double* r0 = radius_at_build_.data();
-  for (std::size_t i = items.first; i < items.last; ++i) {
-    d2 = std::max(d2, norm2(x[i] - x0[i]));
-    grown = std::max(grown, r[i] - r0[i]);
+  // Four maxima of each in registers (the references may alias the arrays: through them the
+  // maxima were stored and reloaded at every slot, a chain through memory; 4.6% of a 3D run).
+  // A maximum is the same whatever the grouping.
+  constexpr std::size_t kWays = 4;
+  std::array<double, kWays> m{d2, d2, d2, d2}, g{grown, grown, grown, grown};
+  std::size_t i = items.first;
+  for (; i + kWays <= items.last; i += kWays)
+    for (std::size_t k = 0; k < kWays; ++k) {
+      m[k] = std::max(m[k], norm2(x[i + k] - x0[i + k]));
+      g[k] = std::max(g[k], r[i + k] - r0[i + k]);
+    }
+  for (; i < items.last; ++i) {
+    m[0] = std::max(m[0], norm2(x[i] - x0[i]));
+    g[0] = std::max(g[0], r[i] - r0[i]);
   }
+  d2 = std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+  grown = std::max(std::max(g[0], g[1]), std::max(g[2], g[3]));
 }
 
 template <int Dim>
