@@ -393,7 +393,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
-    auto& pairs = found[static_cast<std::size_t>(t)];
+    // Filled in a local (its buffer the thread's list of the last build, given back below):
+    // the threads' lists lie side by side, and each push through one stored its end into the
+    // cache line the other thread pushes into.
+    std::vector<Found> pairs = std::move(found[static_cast<std::size_t>(t)]);
     pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
     if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
     build_shares_.share(t, m, [&](SlotRange mine) {
@@ -449,8 +452,9 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       if (periodic) pair_img_[e] = static_cast<std::uint8_t>(pr.image);
       pair_j_[e] = pr.j;
     }
+    pairs.clear();
+    found[static_cast<std::size_t>(t)] = std::move(pairs);
   }
-  for (auto& f : found) f.clear();
   pair_shear_.resize(np);
   pair_roll_.resize(np);
   pair_fn_.resize(np);  // with the history: the last pass's normal force (see particle_rows)
@@ -515,8 +519,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
-    auto& mine = near_by_thread_[static_cast<std::size_t>(t)];
-    mine.clear();
+    std::vector<std::pair<std::uint32_t, PieceId>> mine = std::move(near_by_thread_[static_cast<std::size_t>(t)]);
+    mine.clear();  // (a local, as the pairs' lists above)
     const SlotRange own = block(t, n, m);
     for (PieceId p = 0; p < walls.piece_count(); ++p) {
       const Piece<Dim>& pc = walls.piece(p);
@@ -556,6 +560,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) mine.push_back({i, p});
       });
     }
+    near_by_thread_[static_cast<std::size_t>(t)] = std::move(mine);
   }
   auto& near = near_;
   near.clear();

@@ -229,7 +229,7 @@ class ContactSystem {
   };
   /// One thread's batches for the chunks it took (reused from pass to pass; the objects
   /// never move, so the owner reads them through their pointers while more are added).
-  struct StolenPool {
+  struct alignas(64) StolenPool {  // (a line of its own: the threads take batches side by side)
     std::vector<std::unique_ptr<StolenBatch>> batches;
     std::size_t used = 0;
     StolenBatch* take() {
