@@ -1292,6 +1292,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   };
   std::vector<Candidate> cand;  // per call: the threads run wall_rows side by side
   cand.reserve(16);
+  std::vector<std::uint32_t> faces_now;  // a row's face contacts applied as found (3D), see below
+  faces_now.reserve(16);
   PassStats s = st;
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
   // among p and the pieces that merged into it). Inlined: called, its arguments went through
@@ -1382,6 +1384,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       continue;
     }
     cand.clear();
+    faces_now.clear();
     // How far the row's mesh pieces can have come since the build (wall_gap_), less the centre's
     // displacement (compared squared), with a margin above the roundoff of the distances: an
     // entry with a larger gap does not touch, and nothing else of it is read.
@@ -1433,15 +1436,54 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         continue;
       }
       const PieceKind kind = W.piece(p).kind;
-      double height = 0.0;  // of the centre above a triangle's plane (3D), > 0 outside
       if constexpr (Dim == 3) {
-        if (kind == PieceKind::Triangle) {
-          const FacePlane& f = face_[p];
-          height = f.height(x);
+        if (kind == PieceKind::Triangle && face_[p].valid) {
+          const FacePlane& f = face_[p];  // this pass's plane of the triangle
+          const double height = f.height(x);  // of the centre above it, > 0 outside
           if (f.beyond(height, r)) {
             clear(e);
             continue;
           }
+          const double wb = dot(f.weight[0], x) - f.weight_offset[0];
+          const double wc = dot(f.weight[1], x) - f.weight_offset[1];
+          const double wa = 1.0 - wb - wc;
+          if (wa > kClear && wb > kClear && wc > kClear) {
+            // A centre above the face's interior (every weight clear of zero) is closest to its
+            // projection: the plane and the weights give all the contact needs. Inside or
+            // (one-sided) outside, the normal is the face's and the signed distance the
+            // height's negative. A face contact is never merged nor dropped: with no candidate
+            // before it in the row it is applied now, in the order the row would apply it,
+            // and only noted for the edges it holds.
+            if (!(std::abs(height) < r)) {
+              clear(e);
+              continue;
+            }
+            if (cand.empty()) {
+              const Piece<Dim>& pc = W.piece(p);
+              V vwall{};
+              const std::array<double, 3> w{wa, wb, wc};
+              for (int k = 0; k < Dim; ++k) vwall += w[static_cast<std::size_t>(k)] * W.node_velocity(pc.nodes[k]);
+              apply(i, e, x, r, -height, f.normal, vwall, settings_.wall[pc.material], 1.0, no_more);
+              faces_now.push_back(e);
+              continue;
+            }
+            Candidate& c = cand.emplace_back();
+            c.entry = e;
+            c.cp.weights = {wa, wb, wc};
+            c.distance = -height;
+            c.normal = f.normal;
+            c.touching = true;
+            continue;
+          }
+          if (f.clear_of(height, {wa, wb, wc}, r)) {  // past an edge's line by more than the radius allows
+            clear(e);
+            continue;
+          }
+          Candidate& c = cand.emplace_back();
+          c.entry = e;
+          c.cp.weights = {wa, wb, wc};  // (the closest point's, once found)
+          c.pending = true;
+          continue;
         }
       }
       Candidate& c = cand.emplace_back();
@@ -1456,35 +1498,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
-        if constexpr (Dim == 3) {
-          const FacePlane& f = face_[p];  // this pass's plane of the triangle
-          if (f.valid) {
-            // A centre above the face's interior (every weight clear of zero) is closest to its
-            // projection: the plane and the weights give all the contact needs.
-            const double wb = dot(f.weight[0], x) - f.weight_offset[0];
-            const double wc = dot(f.weight[1], x) - f.weight_offset[1];
-            const double wa = 1.0 - wb - wc;
-            if (wa > kClear && wb > kClear && wc > kClear) {
-              // Inside or (one-sided) outside, the normal is the face's and the signed
-              // distance the height's negative.
-              c.cp.weights = {wa, wb, wc};
-              c.distance = -height;
-              c.normal = f.normal;
-              c.touching = std::abs(height) < r;
-              continue;
-            }
-            if (f.clear_of(height, {wa, wb, wc}, r)) {
-              // Past an edge's line by more than the radius allows: no closest point needed.
-              cand.pop_back();
-              clear(e);
-              continue;
-            }
-            c.cp.weights = {wa, wb, wc};  // (the closest point's, once found)
-            c.pending = true;
-            continue;
-          }
-        }
-        closest(c);
+        closest(c);  // a segment, or a triangle without a plane (degenerate)
       }
     }
     // Shared edges and vertices: a face contact on a piece that holds the
@@ -1492,6 +1506,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     auto holds = [&](const Candidate& c, const Feature& f) {
       const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
       return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
+    };
+    // A touching face contact of the row (one applied already or a candidate) holds f.
+    auto a_face_holds = [&](const Feature& f, const Candidate* except) {
+      for (const std::uint32_t e : faces_now)
+        if (piece_has_feature(W.piece(wall_piece_[e]).nodes, Dim, f)) return true;
+      for (const Candidate& o : cand)
+        if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
+      return false;
     };
     if constexpr (Dim == 3) {
       // A triangle whose plane the centre projects past one edge's line only (one weight below
@@ -1514,9 +1536,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         const auto& nodes = W.piece(wall_piece_[c.entry]).nodes;
         const Feature edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)],
                                           nodes[static_cast<std::size_t>((k + 2) % 3)]);
-        for (const Candidate& o : cand)
-          if (&o != &c && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, edge)) return true;
-        return false;
+        return a_face_holds(edge, &c);
       };
       for (Candidate& c : cand) {
         if (!c.pending) continue;
@@ -1530,8 +1550,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     if (on_feature) {
       for (Candidate& ca : cand) {
         if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
-        for (const Candidate& co : cand)
-          if (co.touching && co.cp.feature.kind == FeatureKind::Face && holds(co, ca.cp.feature)) ca.owner = -2;
+        if (a_face_holds(ca.cp.feature, &ca)) ca.owner = -2;
       }
       for (std::size_t a = 0; a < cand.size(); ++a) {
         Candidate& ca = cand[a];
