@@ -1124,6 +1124,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
                                        Halo* halo, PassStats& st, StolenList* out) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
   constexpr std::uint32_t kLookahead = 32;
+  constexpr int kWideTail = 2;  // a batch's last pairs from this many on in one more vector
   static_assert(B % W == 0 && B == StolenBatch::B);
   const ContactParams law = settings_.particle;
   const V* x = P.position.data();
@@ -1162,6 +1163,15 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     int k = 0;
     for (; k + W <= count; k += W)
       evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
+    if (W > 1 && count - k >= kWideTail) {
+      // The last pairs of a partial batch (one per call of a chunked pass) in one more vector,
+      // its spare lanes repeating the last pair (their results, past `count`, are not read).
+      // In-process, 1 thread, 3D: a pass in 128-row chunks against one call for all rows
+      // +3.5% with the scalar tail, +2.8% with this one.
+      for (int l = count; l < k + W; ++l) b.e[l] = b.e[count - 1];
+      evaluate_lanes<simd::wide, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
+      k = count;
+    }
     for (; k < count; ++k)
       evaluate_lanes<double, Dim, Rolling, Damping, Periodic>(b, k, P, pi, pj, img, shift, shear, roll, law, dt);
     if constexpr (Deferred) {

@@ -213,8 +213,10 @@ class ContactSystem {
     }
   };
 
-  /// Work sharing of a threaded pass (ChunkShares): chunks of kChunkRows rows.
-  static constexpr std::size_t kChunkRows = 128;
+  /// Work sharing of a threaded pass (ChunkShares): chunks of kChunkRows rows (in-process A/B
+  /// at 2 threads against 128: force pass -1.0% to -2.2% 3D periodic, -2.5% to -2.9% 2D, -3.6%
+  /// on the 3D WRA preset; 1024 no different from 512).
+  static constexpr std::size_t kChunkRows = 512;
   /// Touching pairs of a chunk evaluated by another thread than its owner: what the owner
   /// adds to the forces and moments (in pair order; history and counts are written by the
   /// thread that evaluated them).
