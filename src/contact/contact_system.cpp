@@ -1339,6 +1339,12 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     more_loads(add_load);
   };
   auto no_more = [](auto&&) {};
+  // The velocity of a mesh piece's point of these node weights (barycentric).
+  auto mesh_velocity = [&](const Piece<Dim>& pc, const std::array<double, 3>& w) {
+    V v{};
+    for (int k = 0; k < Dim; ++k) v += w[static_cast<std::size_t>(k)] * W.node_velocity(pc.nodes[k]);
+    return v;
+  };
   auto clear = [&](std::uint32_t e) {  // history written only where there is one: most never touched
     ContactHistory<Dim>& h = wall_hist_[e];
     if (norm2(h.shear_force) != 0.0 || norm2(h.rolling_moment) != 0.0) h = ContactHistory<Dim>{};
@@ -1470,10 +1476,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             }
             if (cand.empty()) {
               const Piece<Dim>& pc = W.piece(p);
-              V vwall{};
-              const std::array<double, 3> w{wa, wb, wc};
-              for (int k = 0; k < Dim; ++k) vwall += w[static_cast<std::size_t>(k)] * W.node_velocity(pc.nodes[k]);
-              apply(i, e, x, r, -height, f.normal, vwall, settings_.wall[pc.material], 1.0, no_more);
+              apply(i, e, x, r, -height, f.normal, mesh_velocity(pc, {wa, wb, wc}), settings_.wall[pc.material], 1.0,
+                    no_more);
               faces_now.push_back(e);
               continue;
             }
@@ -1594,8 +1598,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         vwall = W.cylinder_of(p).radial_velocity * nrm;
       } else {
         nrm = c.normal;
-        vwall = V{};
-        for (int k = 0; k < Dim; ++k) vwall += c.cp.weights[k] * W.node_velocity(pc.nodes[k]);
+        vwall = mesh_velocity(pc, c.cp.weights);
       }
       const ContactParams& law = settings_.wall[pc.material];
       if (c.shares == 1) {  // nothing merged into it
