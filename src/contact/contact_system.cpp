@@ -750,6 +750,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   stats_.wall_row_seconds = wall_row_seconds;
   force_sum_stale_ = true;
   walls.clear_loads();
+  walls.refresh_piece_motion();  // the certificate of the mesh entries (wall_rows)
 
   const std::size_t n = particles.size();
   // Slots moved on by dt once their forces are final (thread t; thread 0 timed).
@@ -1352,6 +1353,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   };
 
   const std::uint32_t e_last = wall_rows_[rows.last - 1].last - 1;  // the call's last entry
+  // How far each piece can have moved since the build: its nodes' largest displacement, or
+  // the whole boundary's when that is not known (WSA's nodes move unevenly: there the
+  // certificate skips 47% of the mesh entries with it, 35% with the whole boundary's).
+  const std::span<const double> piece_motion = W.piece_motion();
+  const double* piece_moved = piece_motion.empty() ? nullptr : piece_motion.data();
   constexpr double kClear = 1e-9;  // a barycentric weight this far from zero is clear of roundoff
   for (auto it = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.first),
             last = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.last);
@@ -1402,9 +1408,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     cand.clear();
     faces_now.clear();
     // How far the row's mesh pieces can have come since the build (wall_gap_), less the centre's
-    // displacement (compared squared), with a margin above the roundoff of the distances: an
-    // entry with a larger gap does not touch, and nothing else of it is read.
-    const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + W.max_motion() + 1e-9 * r;
+    // displacement (compared squared), the growth, the piece's motion and a margin above the
+    // roundoff of the distances: an entry with a larger gap does not touch, and nothing else of
+    // it is read.
+    const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
     // whether it touches (one-sided for triangles).
     auto closest = [&](Candidate& c) {
@@ -1447,7 +1454,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         __builtin_prefetch(ahead + 64);
         __builtin_prefetch(&W.piece(pa));
       }
-      if (const double g = wall_gap_[e] - slack; g > 0.0 && g * g > moved2) {
+      if (const double g = wall_gap_[e] - slack - (piece_moved ? piece_moved[p] : W.max_motion());
+          g > 0.0 && g * g > moved2) {
         clear(e);
         continue;
       }

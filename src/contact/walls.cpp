@@ -72,13 +72,21 @@ void Walls<Dim>::advance(double dt) {
     for (const auto& c : cylinders_) m2 = std::max(m2, c.radial_velocity * c.radial_velocity);
     for (const auto& v : node_vel_) m2 = std::max(m2, norm2(v));
     max_motion_ += std::sqrt(m2) * dt;
+    node_disp_.clear();
+    piece_motion_fresh_ = false;
     return;
   }
-  double d2 = 0.0, dr = 0.0;
+  double d2 = 0.0, dr = 0.0, dn = 0.0;
   for (std::size_t k = 0; k < planes_.size(); ++k) d2 = std::max(d2, norm2(planes_[k].point - plane_ref_[k]));
   for (std::size_t k = 0; k < cylinders_.size(); ++k) dr = std::max(dr, std::abs(cylinders_[k].radius - cylinder_ref_[k]));
-  for (std::size_t n = 0; n < node_pos_.size(); ++n) d2 = std::max(d2, norm2(node_pos_[n] - node_ref_[n]));
-  max_motion_ = std::max({max_motion_, std::sqrt(d2), dr});
+  node_disp_.resize(node_pos_.size());
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) {
+    node_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_ref_[n]));
+    dn = std::max(dn, node_disp_[n]);
+  }
+  // (the square root of the largest square is the largest root: max_motion_ as before)
+  max_motion_ = std::max({max_motion_, std::sqrt(d2), dr, dn});
+  piece_motion_fresh_ = false;
 }
 
 template <int Dim>
@@ -89,6 +97,24 @@ void Walls<Dim>::reset_motion() {
   cylinder_ref_.resize(cylinders_.size());
   for (std::size_t k = 0; k < cylinders_.size(); ++k) cylinder_ref_[k] = cylinders_[k].radius;
   node_ref_ = node_pos_;
+  node_disp_.assign(node_pos_.size(), 0.0);
+  piece_motion_fresh_ = false;
+}
+
+template <int Dim>
+void Walls<Dim>::refresh_piece_motion() {
+  if (piece_motion_fresh_ || node_disp_.size() != node_pos_.size()) return;
+  piece_motion_.resize(pieces_.size());
+  for (std::size_t p = 0; p < pieces_.size(); ++p) {
+    const Piece<Dim>& pc = pieces_[p];
+    double m = max_motion_;
+    if (on_nodes(pc.kind)) {
+      m = node_disp_[pc.nodes[0]];
+      for (int k = 1; k < Dim; ++k) m = std::max(m, node_disp_[pc.nodes[k]]);
+    }
+    piece_motion_[p] = m;
+  }
+  piece_motion_fresh_ = true;
 }
 
 template <int Dim>

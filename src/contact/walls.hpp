@@ -15,6 +15,7 @@
 // what servo controllers and flexible boundary algorithms read.
 #include <array>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -102,7 +103,9 @@ class Walls {
     if (n < node_ref_.size()) {
       const double d = norm(x - node_ref_[n]);
       max_motion_ = max_motion_ > d ? max_motion_ : d;
+      if (n < node_disp_.size()) node_disp_[n] = d;
     }
+    piece_motion_fresh_ = false;
   }
   V& node_position(NodeId n) { return node_pos_[n]; }
   const V& node_position(NodeId n) const { return node_pos_[n]; }
@@ -121,9 +124,21 @@ class Walls {
   /// triangle's or segment's points are convex combinations of its nodes'). Displacements, not
   /// path lengths: a servo that jitters back and forth does not use up the skin.
   double max_motion() const { return max_motion_; }
+  /// The same bound for each piece alone, by id: for a segment or triangle its nodes' largest
+  /// displacement (its points are convex combinations of theirs), for a plane or cylinder
+  /// max_motion(). A mesh whose nodes move unevenly (WSA) gets a much tighter bound per piece
+  /// than the whole boundary's. Empty when not known: until refresh_piece_motion() after the
+  /// walls last moved (the caller then takes max_motion()).
+  std::span<const double> piece_motion() const {
+    return piece_motion_fresh_ ? std::span<const double>(piece_motion_) : std::span<const double>{};
+  }
+  void refresh_piece_motion();
   void reset_motion();
   /// Marks the contact lists stale: topology or a position changed by hand.
-  void touch() { ++version_; }
+  void touch() {
+    ++version_;
+    piece_motion_fresh_ = false;
+  }
   std::uint64_t version() const { return version_; }
 
   /// Velocity of the point `x` of piece p (interpolated from the nodes).
@@ -152,6 +167,12 @@ class Walls {
   std::vector<V> plane_ref_;
   std::vector<double> cylinder_ref_;
   std::vector<V> node_ref_;
+  // Each node's displacement from node_ref_ (advance(), set_node_position(); empty: unknown),
+  // and from it the bound per piece (refresh_piece_motion(); not checkpointed: advance()
+  // recomputes the first from node_ref_, and the second is refreshed before it is read).
+  std::vector<double> node_disp_;
+  std::vector<double> piece_motion_;
+  bool piece_motion_fresh_ = false;
 };
 
 extern template class Walls<2>;

@@ -315,11 +315,13 @@ TEST(MeshContacts, ASphereBroughtWithinReachBetweenRebuildsByTheNodesItsMotionOr
   // The pass skips a mesh entry while the gap it had at the build is larger than the sphere's
   // displacement, its growth and the nodes' motion since then. Each of the three closes a gap
   // of 0.4 skin by 0.45 skin here, within the skin (no rebuild): the sphere must touch by
-  // 0.05 skin, whichever of them moved.
+  // 0.05 skin, whichever of them moved. The nodes' motion is counted per piece: a triangle far
+  // away, which does not move, comes first (a bound read for the wrong piece skips the entry).
   enum class Move { Nodes, Sphere, Growth };
   auto overlap_force = [](Move move) {
     Simulation<3> sim{SimulationSettings<3>{}};
     auto& w = sim.walls();
+    w.add_piece({w.add_node(Vec3{{50, 0, 0}}), w.add_node(Vec3{{50, 2, 0}}), w.add_node(Vec3{{52, 0, 0}})});
     const NodeId a = w.add_node(Vec3{{0, 0, 0}}), b = w.add_node(Vec3{{2, 0, 0}}), c = w.add_node(Vec3{{0, 2, 0}});
     w.add_piece({a, c, b});  // outward -z: the particles at z > 0
     const double r = 0.1, skin = 0.05;

@@ -60,5 +60,40 @@ TEST(WallsMotion, AMoveByHandCountsAtOnce) {
   EXPECT_DOUBLE_EQ(w.max_motion(), 0.25);
 }
 
+TEST(WallsMotion, EachPieceIsBoundByItsOwnNodesAndIsUnknownUntilRefreshed) {
+  Walls<3> w;
+  const NodeId a = w.add_node(Vec<3>{{{0.0, 0.0, 0.0}}}), b = w.add_node(Vec<3>{{{1.0, 0.0, 0.0}}}),
+               c = w.add_node(Vec<3>{{{0.0, 1.0, 0.0}}}), d = w.add_node(Vec<3>{{{5.0, 0.0, 0.0}}}),
+               e = w.add_node(Vec<3>{{{6.0, 0.0, 0.0}}}), f = w.add_node(Vec<3>{{{5.0, 1.0, 0.0}}});
+  const PieceId t1 = w.add_piece({a, b, c}), t2 = w.add_piece({d, e, f});
+  Plane<3> pl;
+  pl.normal = Vec<3>{{{0.0, 0.0, 1.0}}};
+  const PieceId p = w.add_plane(pl);
+  w.reset_motion();
+  EXPECT_TRUE(w.piece_motion().empty());
+  w.refresh_piece_motion();
+  ASSERT_EQ(w.piece_motion().size(), 3u);
+  EXPECT_EQ(w.piece_motion()[t1], 0.0);
+
+  const double dt = 1e-3;
+  w.node_velocity(b) = Vec<3>{{{0.3, 0.4, 0.0}}};      // 0.05 m in 100 steps
+  w.plane_of(p).velocity = Vec<3>{{{0.0, 0.0, 0.2}}};  // 0.02 m
+  for (int k = 0; k < 100; ++k) w.advance(dt);
+  EXPECT_TRUE(w.piece_motion().empty());  // moved since the refresh
+  w.refresh_piece_motion();
+  EXPECT_NEAR(w.piece_motion()[t1], 0.05, 1e-12);  // its node b
+  EXPECT_EQ(w.piece_motion()[t2], 0.0);            // nothing of it moved
+  EXPECT_EQ(w.piece_motion()[p], w.max_motion());  // a plane: the whole boundary's bound
+  EXPECT_NEAR(w.max_motion(), 0.05, 1e-12);
+
+  w.set_node_position(f, w.node_position(f) + Vec<3>{{{0.0, 0.0, 0.25}}});
+  EXPECT_TRUE(w.piece_motion().empty());
+  w.refresh_piece_motion();
+  EXPECT_DOUBLE_EQ(w.piece_motion()[t2], 0.25);
+  EXPECT_NEAR(w.piece_motion()[t1], 0.05, 1e-12);
+  w.touch();  // topology changed by hand
+  EXPECT_TRUE(w.piece_motion().empty());
+}
+
 }  // namespace
 }  // namespace flexdem
