@@ -316,10 +316,15 @@ class Runner {
         for (double p : rigid_->wall_pressures(W)) worst = std::max(worst, std::abs(p / spec_.sigma3 - 1.0));
       } else {
         // a flexible boundary is settled when its pieces agree too, not just their mean
-        // (Table 2 reads their spread at 0% strain): half the tolerance on the spread
+        // (Table 2 reads their spread at 0% strain): half the tolerance on the spread. Not
+        // WSA's: its pieces are triangles, each pressed by one to three particles, whose
+        // spread (~70 kPa of 200 on the paper preset) is the packing's, not the servo's; it
+        // never came below the tolerance, and every WSA run did the most steps allowed.
         worst = std::max(worst, std::abs(lateral_->pressure(W) / spec_.sigma3 - 1.0));
-        const PieceStats ps = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
-        worst = std::max(worst, 2.0 * ps.std / spec_.sigma3);
+        if (spec_.boundary != BoundaryKind::Wsa) {
+          const PieceStats ps = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
+          worst = std::max(worst, 2.0 * ps.std / spec_.sigma3);
+        }
       }
       const double ratio = sim_.unbalanced_force_ratio();
       report(static_cast<double>(k) / static_cast<double>(max_steps));

@@ -132,6 +132,9 @@ TEST(TriaxialSmall, StabilisedWallSegmentAlgorithmHoldsTheMeanAndLosesNoParticle
   EXPECT_EQ(r.summary.escaped_particles, 0u);
   EXPECT_EQ(r.summary.folded_pieces_max, 0u);
   EXPECT_NEAR(r.summary.sigma3_mean_shear, 2e5, 0.005 * 2e5);
+  // settled after the replacement: the mean, not the triangles' spread (the packing's)
+  EXPECT_TRUE(r.summary.reequilibrated);
+  EXPECT_GT(r.summary.sigma3_piece_std_start, 0.1 * 2e5);
 }
 
 TEST(ConfigErrors, AnImpossiblePorosityIsRefusedNamingTheKeyAndRange) {
