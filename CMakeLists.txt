@@ -27,6 +27,10 @@ target_compile_options(flexdem_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<B
 # the target has FMA, as -march=native does): every SIMD lane of the contact kernel then does
 # the IEEE operations of the scalar law, and a native build gives the portable build's numbers.
 target_compile_options(flexdem_warnings INTERFACE -ffp-contract=off)
+# No errno from the math functions (nothing reads it): a square root is then the instruction
+# alone, not the instruction, a test and a call kept for a negative argument (68 such calls in
+# the wall rows alone), and loops with square roots can be vectorised. Same IEEE results.
+target_compile_options(flexdem_warnings INTERFACE -fno-math-errno)
 if(FLEXDEM_NATIVE)
   target_compile_options(flexdem_warnings INTERFACE -march=native)
 endif()

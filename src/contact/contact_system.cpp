@@ -1328,7 +1328,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     wall_point_[e] = x + ri;
     ++s.contacts;
     s.sliding += f.sliding ? 1 : 0;
-    auto add_load = [&](PieceId piece) {
+    auto add_load = [&](PieceId piece) __attribute__((always_inline)) {
       PieceLoad<Dim>& L = loads ? loads[piece] : W.load(piece);
       L.force -= share * f.force;
       L.normal_force += share * f.normal_force;
@@ -1340,13 +1340,15 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     more_loads(add_load);
   };
   auto no_more = [](auto&&) {};
-  // The velocity of a mesh piece's point of these node weights (barycentric).
-  auto mesh_velocity = [&](const Piece<Dim>& pc, const std::array<double, 3>& w) {
+  // The velocity of a mesh piece's point of these node weights (barycentric). Inlined: out of
+  // line (two callers) it cost the WRA preset's wall rows 2-3%.
+  auto mesh_velocity = [&](const Piece<Dim>& pc, const std::array<double, 3>& w) __attribute__((always_inline)) {
     V v{};
     for (int k = 0; k < Dim; ++k) v += w[static_cast<std::size_t>(k)] * W.node_velocity(pc.nodes[k]);
     return v;
   };
-  auto clear = [&](std::uint32_t e) {  // history written only where there is one: most never touched
+  // Inlined, as is add_load (out of line, each was a call).
+  auto clear = [&](std::uint32_t e) __attribute__((always_inline)) {  // history written only where there is one
     ContactHistory<Dim>& h = wall_hist_[e];
     if (norm2(h.shear_force) != 0.0 || norm2(h.rolling_moment) != 0.0) h = ContactHistory<Dim>{};
     wall_fn_[e] = 0.0;

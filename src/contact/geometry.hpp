@@ -122,8 +122,10 @@ template <int Dim>
   return finish(a + v * ab + w * ac, Feature{FeatureKind::Face, {}}, 1 - v - w, v, w);
 }
 
+// Inlined (FLEXDEM_INLINE): the wall rows called both out of line, for every platen and
+// cylinder entry, the cylinder's result through memory.
 template <int Dim>
-PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p) {
+FLEXDEM_INLINE PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p) {
   PlaneDistance<Dim> out;
   const Vec<Dim> d = p - plane.point;
   out.distance = dot(d, plane.normal);
@@ -144,7 +146,7 @@ PlaneDistance<Dim> plane_distance(const Plane<Dim>& plane, const Vec<Dim>& p) {
 }
 
 template <int Dim>
-CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p) {
+FLEXDEM_INLINE CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const Vec<Dim>& p) {
   CylinderDistance<Dim> out;
   Vec<Dim> radial = p;
   radial[Dim - 1] = 0.0;
