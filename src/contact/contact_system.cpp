@@ -1011,10 +1011,11 @@ struct PairBatch {
 template <class T>
 [[gnu::always_inline]] inline void columns(const Vec<3>* base, const std::uint32_t* at, kernel::V<T, 3>& out) {
   static_assert(sizeof(Vec<3>) == 3 * sizeof(double) && simd::lanes<T> == 8);
-  auto row = [&](int l) { return _mm256_maskz_loadu_pd(0x7, base[at[l]].c.data()); };  // x y z 0
+  // (The lambdas inlined too: out of line, GCC 12 called `two` four times per column.)
+  auto row = [&](int l) __attribute__((always_inline)) { return _mm256_maskz_loadu_pd(0x7, base[at[l]].c.data()); };  // x y z 0
   // (The masked forms, every lane set: the plain ones pass GCC 12 an undefined operand, as for sqrt.)
   const __m512d none = _mm512_setzero_pd();
-  auto two = [&](int l) {
+  auto two = [&](int l) __attribute__((always_inline)) {
     return _mm512_mask_insertf64x4(none, 0xff, _mm512_mask_insertf64x4(none, 0xff, none, row(l), 0), row(l + 1), 1);
   };
   const __m512d a0 = two(0), a1 = two(2), a2 = two(4), a3 = two(6);
@@ -1030,8 +1031,8 @@ template <class T>
 [[gnu::always_inline]] inline void columns(const Vec<2>* base, const std::uint32_t* at, kernel::V<T, 2>& out) {
   static_assert(sizeof(Vec<2>) == 2 * sizeof(double) && simd::lanes<T> == 8);
   const __m512d none = _mm512_setzero_pd();
-  auto row = [&](int l) { return _mm_loadu_pd(base[at[l]].c.data()); };  // x y
-  auto four = [&](int l) {
+  auto row = [&](int l) __attribute__((always_inline)) { return _mm_loadu_pd(base[at[l]].c.data()); };  // x y
+  auto four = [&](int l) __attribute__((always_inline)) {
     const __m256d lo = _mm256_set_m128d(row(l + 1), row(l)), hi = _mm256_set_m128d(row(l + 3), row(l + 2));
     return _mm512_mask_insertf64x4(none, 0xff, _mm512_mask_insertf64x4(none, 0xff, none, lo, 0), hi, 1);
   };
