@@ -1341,8 +1341,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     more_loads(add_load);
   };
   auto no_more = [](auto&&) {};
-  // The velocity of a mesh piece's point of these node weights (barycentric). Inlined: out of
-  // line (two callers) it cost the WRA preset's wall rows 2-3%.
+  // The velocity of a mesh piece's point of these node weights (barycentric).
   auto mesh_velocity = [&](const Piece<Dim>& pc, const std::array<double, 3>& w) __attribute__((always_inline)) {
     V v{};
     for (int k = 0; k < Dim; ++k) v += w[static_cast<std::size_t>(k)] * W.node_velocity(pc.nodes[k]);
