@@ -1190,6 +1190,11 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         }
       }
     }
+    // A pair whose partner is another thread's goes to the halo after the loop (its place in
+    // the batch noted in `gone`, read already): with the halo's add in the loop, GCC 12 compiled
+    // the whole loop worse, not only that branch (1 thread, 3D peer case, a halo passed that
+    // is never written: pair rows +13%; noted for after: +3%; 2 threads: step -4% 3D, -7% 2D).
+    int away = 0;
     for (k = 0; k < count; ++k) {
       const std::uint32_t e = b.e[k];
       if constexpr (!Deferred) {  // (apply_stolen does the same; a shared helper cost rrlinear 8%)
@@ -1204,7 +1209,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
           F[j] -= f;
           M[j] += mj;
         } else {
-          halo->add(j, f, mj);
+          b.gone[away++] = static_cast<std::uint32_t>(k);
         }
       }
       for (int c = 0; c < Dim; ++c) shear[e][c] = b.shear[c][k];
@@ -1215,6 +1220,15 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
       ++s.contacts;
       s.sliding += b.sliding[k] ? 1 : 0;
     }
+    if constexpr (!Deferred)  // in pair order, as they were: the halo's sums are the same
+      for (int a = 0; a < away; ++a) {
+        const auto q = static_cast<std::size_t>(b.gone[a]);
+        V f;
+        R mj;
+        for (int c = 0; c < Dim; ++c) f[c] = b.force[c][q];
+        for (int c = 0; c < RD; ++c) mj[c] = b.moment_j[c][q];
+        halo->add(b.j[q], f, mj);
+      }
   };
 
   // Filter, branch-free: a touching pair goes to the batch, one that touched on the last
