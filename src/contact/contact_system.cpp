@@ -1156,11 +1156,14 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     // 3D: the partners' force and moment lines, read and written after the kernel, fetched
     // while it runs (at 221k spheres they came from memory: the step took 14% less with this
     // loop; in 2D at 13k disks, all in cache, it cost 2%).
+    // A partner of another thread's block: its entries in this thread's halo instead (a
+    // prefetch to write its own lines would take them from the core that owns and writes them).
     if constexpr (Dim == 3 && !Deferred)
       for (int k = 0; k < count; ++k) {
         const std::uint32_t j = pj[b.e[k]];
-        __builtin_prefetch(&F[j], 1);
-        __builtin_prefetch(&M[j], 1);
+        const bool mine = !halo || (j >= own.first && j < own.last);
+        __builtin_prefetch(mine ? static_cast<const void*>(&F[j]) : &halo->force[j], 1);
+        __builtin_prefetch(mine ? static_cast<const void*>(&M[j]) : &halo->moment[j], 1);
       }
     int k = 0;
     for (; k + W <= count; k += W)
