@@ -316,6 +316,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   old.wall_start.swap(wall_start_);
   old.wall_piece.swap(wall_piece_);
   old.wall_hist.swap(wall_hist_);
+  old.wall_fn.swap(wall_fn_);
+  old.wall_point.swap(wall_point_);
   old.row_id.swap(row_id_);
   const auto& old_pair_start = old.pair_start;
   const auto& old_pair_jid = old.pair_jid;
@@ -325,6 +327,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   const auto& old_wall_start = old.wall_start;
   const auto& old_wall_piece = old.wall_piece;
   const auto& old_wall_hist = old.wall_hist;
+  const auto& old_wall_fn = old.wall_fn;
+  const auto& old_wall_point = old.wall_point;
   const auto& old_row_id = old.row_id;
   std::vector<std::uint32_t> moved_from;
   moved_from.swap(moved_from_);
@@ -598,7 +602,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     if (b == e_end) continue;
     if (from_restored) {
       for (std::uint32_t e = b; e < e_end; ++e)
-        if (const auto* h = restored_walls.find({particles.id[k], wall_piece_[e]})) wall_hist_[e] = *h;
+        if (const auto* h = restored_walls.find({particles.id[k], wall_piece_[e]})) {
+          wall_hist_[e] = *h;
+          wall_fn_[e] = 1e-300;  // touching at the checkpoint
+        }
       continue;
     }
     const std::size_t o = old_of[k];
@@ -607,7 +614,11 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     const std::uint32_t q_end = old_wall_start[o + 1];
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
       while (q < q_end && old_wall_piece[q] < wall_piece_[e]) ++q;
-      if (q < q_end && old_wall_piece[q] == wall_piece_[e]) wall_hist_[e] = old_wall_hist[q++];
+      if (q < q_end && old_wall_piece[q] == wall_piece_[e]) {
+        wall_hist_[e] = old_wall_hist[q];
+        wall_fn_[e] = old_wall_fn[q];
+        wall_point_[e] = old_wall_point[q++];
+      }
     }
   }
 
@@ -1365,10 +1376,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     return v;
   };
   // Inlined, as is add_load (out of line, each was a call).
-  auto clear = [&](std::uint32_t e) __attribute__((always_inline)) {  // history written only where there is one
-    ContactHistory<Dim>& h = wall_hist_[e];
-    if (norm2(h.shear_force) != 0.0 || norm2(h.rolling_moment) != 0.0) h = ContactHistory<Dim>{};
-    wall_fn_[e] = 0.0;
+  // Written only where there is a history, which the normal force marks (an entry that does
+  // not touch reads 8 bytes, not the history's 48: 3D WRA preset, wall rows -4%).
+  auto clear = [&](std::uint32_t e) __attribute__((always_inline)) {
+    if (wall_fn_[e] != 0.0) {
+      wall_hist_[e] = ContactHistory<Dim>{};
+      wall_fn_[e] = 0.0;
+    }
   };
 
   const std::uint32_t e_last = wall_rows_[rows.last - 1].last - 1;  // the call's last entry

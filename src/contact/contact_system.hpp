@@ -318,8 +318,9 @@ class ContactSystem {
   std::vector<std::uint32_t> wall_start_;
   std::vector<PieceId> wall_piece_;
   std::vector<ContactHistory<Dim>> wall_hist_;
-  std::vector<double> wall_fn_;
-  std::vector<V> wall_point_;
+  std::vector<double> wall_fn_;    // normal force of the last pass, 0: not touching (non-zero
+                                   // wherever the history is: the rebuild carries both)
+  std::vector<V> wall_point_;      // contact point of the last pass
   // Per entry of a mesh piece (segment, triangle): how far the sphere was from touching it at
   // the build (distance of the centre minus the radius), -inf for other pieces. The distance
   // moves by no more than the centre's displacement plus the nodes' (the piece's points are
@@ -349,7 +350,8 @@ class ContactSystem {
     std::vector<V> pair_shear;
     std::vector<R> pair_roll;
     std::vector<ContactHistory<Dim>> wall_hist;
-    std::vector<double> pair_fn;
+    std::vector<double> pair_fn, wall_fn;
+    std::vector<V> wall_point;
   };
   Lists previous_;
   struct Found {
