@@ -91,5 +91,48 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
   EXPECT_EQ(after->shear_force, before);
 }
 
+// A wall contact's history survives a rebuild while it touches, and is gone once it stops
+// touching, even when the rebuild came between (the rebuild carries the normal force that marks
+// a history; without it the history would outlive the contact): touching again starts afresh.
+TEST(ContactHistory, AWallHistoryCarriedByARebuildEndsWithItsContact) {
+  auto make = [] {
+    SimulationSettings<3> s;
+    s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
+    s.contact.skin = 0.05;
+    s.motion.local_damping = 0.0;
+    s.dt = 1e-4;
+    Simulation<3> sim(s);
+    Plane<3> floor;
+    floor.normal = Vec3{{0, 0, 1}};
+    sim.walls().add_plane(floor);
+    const std::size_t slot = sim.particles().add(0, Vec3{{0, 0, 0.099}}, 0.1, 2650.0);  // 1 mm into the floor
+    sim.particles().fixed[slot] = 1;              // held where it is,
+    sim.particles().velocity[slot][0] = 0.01;     // but sliding as far as the law sees
+    sim.initialize();
+    return sim;
+  };
+  // Across a rebuild while it touches: the same forces as without one.
+  Simulation<3> a = make(), b = make();
+  a.run(10);
+  b.run(5);
+  b.contacts().request_rebuild();
+  b.run(5);
+  EXPECT_EQ(a.walls().load(0).force, b.walls().load(0).force);
+  ASSERT_GT(std::abs(a.walls().load(0).force[0]), 0.0);
+
+  // Lifted clear (within the skin: no rebuild of its own) in the step that rebuilds: that
+  // pass finds it not touching, and the history ends; set down again, it starts afresh.
+  b.contacts().request_rebuild();
+  b.particles().position[0][2] = 0.12;
+  b.step();
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 0u);
+  b.particles().position[0][2] = 0.099;
+  b.step();
+  Simulation<3> fresh = make();
+  fresh.step();
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 1u);
+  EXPECT_EQ(b.walls().load(0).force, fresh.walls().load(0).force);
+}
+
 }  // namespace
 }  // namespace flexdem
