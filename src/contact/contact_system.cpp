@@ -1158,6 +1158,11 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
 
   // The batch: pairs that stopped touching cleared; touching ones evaluated, then applied in
   // pair order (forces, moments, history, statistics): every sum in the scalar pass's order.
+  // Whether the partner j is this thread's to write (one thread: every slot); the others' go
+  // to the halo.
+  auto writes_own = [&](std::uint32_t j) __attribute__((always_inline)) {
+    return !halo || (j >= own.first && j < own.last);
+  };
   auto flush = [&](int count, int gone) {
     for (int k = 0; k < gone; ++k) {
       shear[b.gone[k]] = V{};
@@ -1172,7 +1177,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     if constexpr (Dim == 3 && !Deferred)
       for (int k = 0; k < count; ++k) {
         const std::uint32_t j = pj[b.e[k]];
-        const bool mine = !halo || (j >= own.first && j < own.last);
+        const bool mine = writes_own(j);
         __builtin_prefetch(mine ? static_cast<const void*>(&F[j]) : &halo->force[j], 1);
         __builtin_prefetch(mine ? static_cast<const void*>(&M[j]) : &halo->moment[j], 1);
       }
@@ -1219,7 +1224,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
         for (int c = 0; c < RD; ++c) mi[c] = b.moment_i[c][k], mj[c] = b.moment_j[c][k];
         F[i] += f;
         M[i] += mi;
-        if (!halo || (j >= own.first && j < own.last)) {
+        if (writes_own(j)) {
           F[j] -= f;
           M[j] += mj;
         } else {
