@@ -97,18 +97,38 @@ class CellGrid {
   /// of cells split the pairs without overlap.
   template <class F>
   void for_each_candidate_pair(std::size_t first, std::size_t last, F&& f) const {
-    const auto offsets = half_stencil();
-    std::array<int, Dim> c{};
-    for (std::size_t cell = first; cell < last; ++cell) {
-      const auto [b0, e0] = range(cell);
-      if (b0 == e0) continue;
-      unlinear(cell, c);
+    for_each_neighbourhood(first, last, [&](std::uint32_t b0, std::uint32_t e0, const Run* runs, int count) {
       auto visit = [&](std::uint32_t i, std::uint32_t j, int code) {
         if constexpr (std::is_invocable_v<F&, std::uint32_t, std::uint32_t, int>) f(i, j, code);
         else f(i, j);
       };
       for (std::uint32_t a = b0; a < e0; ++a)
         for (std::uint32_t b = a + 1; b < e0; ++b) visit(sorted_[a], sorted_[b], kNoImage<Dim>);
+      for (int r = 0; r < count; ++r)
+        for (std::uint32_t a = b0; a < e0; ++a)
+          for (std::uint32_t b = runs[r].begin; b < runs[r].end; ++b) visit(sorted_[a], sorted_[b], runs[r].code);
+    });
+  }
+
+  /// Slots [begin, end) of cell_order(), all of them seen through one image code.
+  struct Run {
+    std::uint32_t begin, end;
+    int code;
+  };
+  /// For every non-empty cell in [first, last): f(begin, end, runs, count), its slots being
+  /// cell_order()[begin, end) and its neighbours later in the stencil those of runs[0, count).
+  /// Neighbour cells whose slots follow each other (along x, seen through the same image) are
+  /// one run: in 3D five runs, not thirteen cells, away from the seams.
+  template <class F>
+  void for_each_neighbourhood(std::size_t first, std::size_t last, F&& f) const {
+    const auto offsets = half_stencil();
+    std::array<Run, kHalfStencil> runs;
+    std::array<int, Dim> c{};
+    for (std::size_t cell = first; cell < last; ++cell) {
+      const auto [b0, e0] = range(cell);
+      if (b0 == e0) continue;
+      unlinear(cell, c);
+      int count = 0;
       for (const auto& o : offsets) {
         std::array<int, Dim> nc;
         bool ok = true;
@@ -126,9 +146,12 @@ class CellGrid {
         }
         if (!ok) continue;
         const auto [b1, e1] = range(linear(nc));
-        for (std::uint32_t a = b0; a < e0; ++a)
-          for (std::uint32_t b = b1; b < e1; ++b) visit(sorted_[a], sorted_[b], code);
+        if (b1 == e1) continue;
+        Run* back = count > 0 ? &runs[static_cast<std::size_t>(count - 1)] : nullptr;
+        if (back && back->end == b1 && back->code == code) back->end = e1;
+        else runs[static_cast<std::size_t>(count++)] = Run{b1, e1, code};
       }
+      f(b0, e0, runs.data(), count);
     }
   }
 
@@ -194,6 +217,7 @@ class CellGrid {
   std::pair<std::uint32_t, std::uint32_t> range(std::size_t cell) const {
     return {cell_start_[cell], cell_start_[cell + 1]};
   }
+  static constexpr int kHalfStencil = Dim == 2 ? 4 : 13;
   /// Neighbour offsets o with o > 0 in lexicographic order: each adjacent cell pair once.
   static std::vector<std::array<int, Dim>> half_stencil() {
     std::vector<std::array<int, Dim>> out;

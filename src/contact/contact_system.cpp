@@ -403,17 +403,69 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     std::vector<Found> pairs = std::move(found[static_cast<std::size_t>(t)]);
     pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
     if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
+    // A cell's neighbourhood gathered once for its particles: its own slots, then its runs',
+    // as columns, each position as seen from the cell (the image's shift added). Each particle
+    // is then tested against those after it in one flat loop, its hits noted branch-free.
+    const auto order = grid_.cell_order();
+    std::array<std::vector<double>, Dim> nx;
+    std::vector<double> nr;
+    std::vector<std::uint32_t> nslot, hits;
+    std::vector<std::uint8_t> ncode;
     build_shares_.share(t, m, [&](SlotRange mine) {
-      grid_.for_each_candidate_pair(mine.first, mine.last, [&](std::uint32_t i, std::uint32_t j, int image) {
-        const double reach = particles.radius[i] + particles.radius[j] + skin;
-        const V xj = image == kNoImage<Dim> ? particles.position[j]
-                                            : particles.position[j] + image_shift_[static_cast<std::size_t>(image)];
-        if (norm2(xj - particles.position[i]) >= reach * reach) return;
-        if (particles.id[j] < particles.id[i]) {
-          std::swap(i, j);
-          image = opposite_image<Dim>(image);
+      grid_.for_each_neighbourhood(mine.first, mine.last, [&](std::uint32_t b0, std::uint32_t e0,
+                                                              const typename CellGrid<Dim>::Run* runs, int count) {
+        std::size_t total = e0 - b0;
+        for (int r = 0; r < count; ++r) total += runs[r].end - runs[r].begin;
+        if (nr.size() < total) {
+          for (auto& col : nx) col.resize(total);
+          nr.resize(total);
+          nslot.resize(total);
+          ncode.resize(total);
+          hits.resize(total);
         }
-        pairs.push_back({i, j, image});
+        std::size_t at = 0;
+        auto gather = [&](std::uint32_t first, std::uint32_t last, int code) {
+          const bool shifted = code != kNoImage<Dim>;
+          const V shift = shifted ? image_shift_[static_cast<std::size_t>(code)] : V{};
+          for (std::uint32_t k = first; k < last; ++k, ++at) {
+            const std::uint32_t s = order[k];
+            const V x = shifted ? particles.position[s] + shift : particles.position[s];
+            for (int d = 0; d < Dim; ++d) nx[static_cast<std::size_t>(d)][at] = x[d];
+            nr[at] = particles.radius[s];
+            nslot[at] = s;
+            ncode[at] = static_cast<std::uint8_t>(code);
+          }
+        };
+        gather(b0, e0, kNoImage<Dim>);
+        for (int r = 0; r < count; ++r) gather(runs[r].begin, runs[r].end, runs[r].code);
+        for (std::size_t a = 0; a < e0 - b0; ++a) {
+          const std::uint32_t i = nslot[a];
+          const V xi = particles.position[i];
+          const double ri = nr[a];
+          // The same operations as norm2(x_j - x_i) < (r_i + r_j + skin)^2. (In vectors of 8 with
+          // AVX-512's compress: 3D -5%, 2D +5%; this loop is portable.)
+          std::size_t found = 0;
+          for (std::size_t k = a + 1; k < total; ++k) {
+            double d2 = 0.0;
+            for (int d = 0; d < Dim; ++d) {
+              const double dd = nx[static_cast<std::size_t>(d)][k] - xi[d];
+              d2 += dd * dd;
+            }
+            const double reach = ri + nr[k] + skin;
+            hits[found] = static_cast<std::uint32_t>(k);
+            found += d2 < reach * reach ? 1 : 0;
+          }
+          for (std::size_t h = 0; h < found; ++h) {
+            const std::size_t k = hits[h];
+            std::uint32_t p = i, q = nslot[k];
+            int image = ncode[k];
+            if (particles.id[q] < particles.id[p]) {
+              std::swap(p, q);
+              image = opposite_image<Dim>(image);
+            }
+            pairs.push_back({p, q, image});
+          }
+        }
       });
     });
     auto& count = row_count_[static_cast<std::size_t>(t)];

@@ -2,6 +2,7 @@
 // survives the particles' wrapping back into the box, and a periodic box conserves momentum.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <random>
 
@@ -139,6 +140,45 @@ TEST(Periodic, TwoThreadRerunIsBitIdentical) {
   const auto a = periodic_gas_two_threads(), b = periodic_gas_two_threads();
   ASSERT_EQ(a.size(), b.size());
   EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(Vec<2>)), 0);
+}
+
+/// The lists of a dense random cloud in a periodic box hold exactly the pairs that brute force
+/// finds within r_i + r_j + skin of the nearest image: none lost where the neighbour cells wrap
+/// around (runs of cells split at the seam), none counted twice (3 cells a side: x - 1 and x + 1
+/// are the same distance away).
+template <int Dim>
+void periodic_lists_hold_the_pairs_of_brute_force(double side, unsigned seed) {
+  SimulationSettings<Dim> s = soft_periodic<Dim>(side, 1);
+  s.contact.skin = 0.01;
+  Simulation<Dim> sim(s);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::size_t n = Dim == 2 ? 1500 : 2500;
+  for (std::size_t i = 0; i < n; ++i) {
+    Vec<Dim> x;
+    for (int d = 0; d < Dim; ++d) x[d] = side * u(rng);
+    sim.particles().add(i, x, 0.01 * (1.0 + u(rng)), 2650.0);
+  }
+  sim.initialize();
+  sim.contacts().update(sim.particles(), sim.walls());
+  const auto& p = sim.particles();
+  std::size_t within = 0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    for (std::size_t j = i + 1; j < p.size(); ++j) {
+      Vec<Dim> d = p.position[j] - p.position[i];
+      for (int k = 0; k < Dim; ++k) d[k] -= side * std::round(d[k] / side);
+      within += norm(d) < p.radius[i] + p.radius[j] + 0.01 ? 1 : 0;
+    }
+  ASSERT_GT(within, n);
+  EXPECT_EQ(sim.contacts().candidate_pairs(), within);
+}
+TEST(Periodic, ListsHoldThePairsOfBruteForce2D) {
+  periodic_lists_hold_the_pairs_of_brute_force<2>(0.75, 3);  // 15 cells a side
+  periodic_lists_hold_the_pairs_of_brute_force<2>(0.15, 4);  // 3
+}
+TEST(Periodic, ListsHoldThePairsOfBruteForce3D) {
+  periodic_lists_hold_the_pairs_of_brute_force<3>(0.4, 5);   // 8 cells a side
+  periodic_lists_hold_the_pairs_of_brute_force<3>(0.15, 6);  // 3
 }
 
 TEST(Periodic, ABoxSideOfFewerThanThreeCellsIsRefused) {
