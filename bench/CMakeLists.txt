@@ -14,3 +14,8 @@ if(benchmark_FOUND)
 else()
   message(STATUS "Google Benchmark not found: micro_bench is not built")
 endif()
+#   machine_probe: the core-to-core hand-off and the load latency by working set (bench/README).
+add_executable(machine_probe machine/machine_probe.cpp)
+target_link_libraries(machine_probe PRIVATE flexdem_warnings)
+find_package(Threads REQUIRED)
+target_link_libraries(machine_probe PRIVATE Threads::Threads)

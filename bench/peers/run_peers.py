@@ -151,6 +151,20 @@ def run_flexdem(dim, threads, args, cache, env):
             "coordination": float(kv["coordination"]), "cpu_share": float(kv["cpu_share"])}
 
 
+def handoff_ns(build):
+    """One-way core-to-core hand-off of a cache line [ns] (bench/machine), or None without the probe.
+    The 2-thread ratios follow it: on this VM about 60 ns in one placement of its two vCPUs and
+    about 210 ns in another (bench/README)."""
+    probe = Path(build) / "bench" / "machine_probe"
+    if not probe.exists():
+        return None
+    p = subprocess.run([str(probe), "--handoff-only"], capture_output=True, text=True)
+    try:
+        return float(p.stdout.split(":")[1].split()[0])
+    except (IndexError, ValueError):
+        return None
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default=str(ROOT / "build" / "bench"), help="flexdem build with the benchmarks")
@@ -200,8 +214,10 @@ def main():
     results.mkdir(parents=True, exist_ok=True)
     raw_path = results / f"peers-{stamp}-runs.csv"
     rows = []
+    handoff = [handoff_ns(args.build)]
     print(f"{args.steps} timed steps after {args.warmup}, {args.reps} alternating repeats; "
-          f"host {socket.gethostname()}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}", flush=True)
+          f"host {socket.gethostname()}, {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f}, "
+          f"core-to-core hand-off {handoff[0] if handoff[0] else float('nan'):.0f} ns", flush=True)
     with open(raw_path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["dim", "threads", "code", "rep", "rate", "seconds", "mean_stress", "coordination", "cpu_share",
@@ -226,6 +242,8 @@ def main():
                         print(f"  rep {rep} {d}D {t} thr {code:<9} {r['rate']:.4g} p-steps/s  "
                               f"mean stress {r['mean_stress']:.6g} Pa  cpu share "
                               f"{r['cpu_share'] if r['cpu_share'] else float('nan'):.2f}  (load {load:.2f})", flush=True)
+
+    handoff.append(handoff_ns(args.build))
 
     def median(d, t, code, key="rate"):
         v = [r[key] for r in rows if r["dim"] == d and r["threads"] == t and r["code"] == code and r[key] is not None]
@@ -268,6 +286,11 @@ def main():
                 ok = ok and good
                 print(f"  {t} thr: flexdem {s_f:.6g} Pa, LAMMPS {s_l:.6g} Pa, difference {100 * rel:+.3f}%  "
                       f"{'OK (within 1%)' if good else 'FAIL (more than 1%)'}")
+    if "flexdem" in codes and 1 in threads and 2 in threads:
+        print("\nflexdem 2 threads / 1 thread: " +
+              ", ".join(f"{d}D {median(d, 2, 'flexdem') / median(d, 1, 'flexdem'):.2f}" for d in dims) +
+              "  (core-to-core hand-off before / after: " +
+              " / ".join(f"{h:.0f} ns" if h else "-" for h in handoff) + ")")
     print(f"\nruns: {raw_path}\nsummary: {summary_path}")
     return 0 if ok else 1
 
