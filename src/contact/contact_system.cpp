@@ -29,6 +29,12 @@ struct HistoryIndex {
   }
 };
 
+/// The history of a pair seen from its other particle.
+template <int Dim>
+ContactHistory<Dim> reversed(const ContactHistory<Dim>& h) {
+  return {-h.shear_force, -h.rolling_moment};
+}
+
 template <int Dim>
 bool is_zero(const ContactHistory<Dim>& h) {
   return norm2(h.shear_force) == 0.0 && norm2(h.rolling_moment) == 0.0;
@@ -74,7 +80,8 @@ std::optional<ContactHistory<Dim>> ContactSystem<Dim>::find_history(const Partic
   for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
     for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
       const ParticleId x = p.id[i], y = p.id[pair_j_[e]];
-      if ((x == a && y == b) || (x == b && y == a)) return pair_history(e);
+      if (x == a && y == b) return pair_history(e);
+      if (x == b && y == a) return reversed(pair_history(e));
     }
   return std::nullopt;
 }
@@ -340,9 +347,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   HistoryIndex<WallKey, ContactHistory<Dim>> restored_walls;
   const bool from_restored = has_restored_;
   if (from_restored) {
-    for (std::size_t k = 0; k < restored_.pair_a.size(); ++k) {
+    for (std::size_t k = 0; k < restored_.pair_a.size(); ++k) {  // seen from the lower identity
       const auto a = restored_.pair_a[k], b = restored_.pair_b[k];
-      restored_pairs.entries.push_back({{std::min(a, b), std::max(a, b)}, restored_.pair_hist[k]});
+      const auto& h = restored_.pair_hist[k];
+      restored_pairs.entries.push_back({{std::min(a, b), std::max(a, b)}, a < b ? h : reversed(h)});
     }
     for (std::size_t k = 0; k < restored_.wall_particle.size(); ++k)
       restored_walls.entries.push_back({{restored_.wall_particle[k], restored_.wall_piece[k]}, restored_.wall_hist[k]});
@@ -375,8 +383,11 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
-  // Particle pairs within r_i + r_j + skin, owned by the lower id, rows sorted by partner id
-  // (so the lists do not depend on the thread count).
+  // Particle pairs within r_i + r_j + skin, owned by the lower slot, rows sorted by partner id
+  // (so the lists do not depend on the thread count). In cell order a row's partners then lie
+  // ahead of it (but through a periodic seam): what a sweep reads of a particle it reads before
+  // the particle's own row or in it, and a thread reads the next block's particles, not the
+  // previous one's.
   if (!grid_built)
     grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
@@ -459,7 +470,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
             const std::size_t k = hits[h];
             std::uint32_t p = i, q = nslot[k];
             int image = ncode[k];
-            if (particles.id[q] < particles.id[p]) {
+            if (q < p) {
               std::swap(p, q);
               image = opposite_image<Dim>(image);
             }
@@ -540,25 +551,43 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       pair_jid_[e] = particles.id[pair_j_[e]];
       pair_i_[e] = static_cast<std::uint32_t>(k);
     }
+    const ParticleId id_k = particles.id[k];
     if (from_restored) {
-      for (std::uint32_t e = b; e < e_end; ++e)
-        if (const auto* h = restored_pairs.find({particles.id[k], pair_jid_[e]})) {
-          pair_shear_[e] = h->shear_force;
-          pair_roll_[e] = h->rolling_moment;
+      for (std::uint32_t e = b; e < e_end; ++e) {
+        const ParticleId jid = pair_jid_[e];
+        if (const auto* h = restored_pairs.find({std::min(id_k, jid), std::max(id_k, jid)})) {
+          const ContactHistory<Dim> mine = id_k < jid ? *h : reversed(*h);
+          pair_shear_[e] = mine.shear_force;
+          pair_roll_[e] = mine.rolling_moment;
           pair_fn_[e] = 1e-300;  // touching at the checkpoint
         }
+      }
       return;
     }
+    // The old row's history (a merge: both rows sorted by partner id); a pair the old lists
+    // gave to its partner (the two changed order at the sort) from the partner's old row,
+    // reversed.
     const std::size_t o = old_of[k];
-    if (o >= old_rows) return;
-    std::uint32_t q = old_pair_start[o];
-    const std::uint32_t q_end = old_pair_start[o + 1];
-    for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
+    std::uint32_t q = o < old_rows ? old_pair_start[o] : 0;
+    const std::uint32_t q_end = o < old_rows ? old_pair_start[o + 1] : 0;
+    for (std::uint32_t e = b; e < e_end; ++e) {
       while (q < q_end && old_pair_jid[q] < pair_jid_[e]) ++q;
       if (q < q_end && old_pair_jid[q] == pair_jid_[e]) {
         pair_shear_[e] = old_pair_shear[q];
         pair_roll_[e] = old_pair_roll[q];
         pair_fn_[e] = old_pair_fn[q++];
+        continue;
+      }
+      const std::size_t o2 = old_of[pair_j_[e]];
+      if (o2 >= old_rows) continue;
+      for (std::uint32_t r = old_pair_start[o2]; r < old_pair_start[o2 + 1]; ++r) {
+        if (old_pair_jid[r] > id_k) break;
+        if (old_pair_jid[r] == id_k) {
+          pair_shear_[e] = -old_pair_shear[r];
+          pair_roll_[e] = -old_pair_roll[r];
+          pair_fn_[e] = old_pair_fn[r];
+          break;
+        }
       }
     }
   };

@@ -162,7 +162,8 @@ class ContactSystem {
       for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e)
         if (wall_fn_[e] > 0.0) f(i, wall_piece_[e], wall_point_[e], wall_fn_[e]);
   }
-  /// Contact history of the particle pair with these ids, or nothing when not listed.
+  /// Contact history of the particle pair with these ids, seen from a (the force on a), or
+  /// nothing when not listed.
   std::optional<ContactHistory<Dim>> find_history(const ParticleStore<Dim>& p, ParticleId a, ParticleId b) const;
 
   /// Stored state for checkpoints: the lists with their history.
@@ -299,7 +300,7 @@ class ContactSystem {
   bool stale_ = true;
   int threads_ = 0;
 
-  // Particle pairs, CSR by the slot of the owner (the lower id of the two), rows by partner id.
+  // Particle pairs, CSR by the slot of the owner (the lower slot of the two), rows by partner id.
   std::vector<std::uint32_t> pair_start_;
   std::vector<std::uint32_t> pair_j_;
   // The history of each pair in two arrays: a pass of a law without rolling resistance reads
