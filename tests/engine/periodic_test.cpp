@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <random>
 
 #include "gas.hpp"
@@ -180,6 +181,53 @@ TEST(Periodic, ListsHoldThePairsOfBruteForce3D) {
   periodic_lists_hold_the_pairs_of_brute_force<3>(0.4, 5);   // 8 cells a side
   periodic_lists_hold_the_pairs_of_brute_force<3>(0.15, 6);  // 3
 }
+
+/// Every pair's history seen from its lower identity, from save().
+template <int Dim>
+std::map<std::pair<ParticleId, ParticleId>, ContactHistory<Dim>> histories(const Simulation<Dim>& sim) {
+  const auto saved = sim.contacts().save(sim.particles());
+  std::map<std::pair<ParticleId, ParticleId>, ContactHistory<Dim>> out;
+  for (std::size_t k = 0; k < saved.pair_a.size(); ++k) {
+    const ParticleId a = saved.pair_a[k], b = saved.pair_b[k];
+    const auto& h = saved.pair_hist[k];
+    out[{std::min(a, b), std::max(a, b)}] =
+        a < b ? h : ContactHistory<Dim>{-h.shear_force, -h.rolling_moment};
+  }
+  return out;
+}
+
+/// A rebuild that sorts the slots again changes which particle of many pairs comes first, and
+/// so which one owns the pair: every history is carried to the bit, seen from the same side.
+template <int Dim>
+void every_history_survives_a_sorting_rebuild() {
+  const double side = Dim == 2 ? 1.2 : 0.35;
+  Simulation<Dim> sim(soft_periodic<Dim>(side, 1));
+  fill_gas(sim, 600, side, 11);
+  sim.run(1500);
+  auto& p = sim.particles();
+  // Reverse the slots, so that the sort turns every pair around.
+  for (std::size_t k = 0; k < p.size() / 2; ++k) p.swap_slots(k, p.size() - 1 - k);
+  sim.contacts().request_rebuild();
+  sim.contacts().refresh(p, sim.walls());  // moved back into cell order: the owners change
+  const auto reversed_slots = histories(sim);
+  sim.run(1);
+  const auto before = histories(sim);
+  for (std::size_t k = 0; k < p.size() / 2; ++k) p.swap_slots(k, p.size() - 1 - k);
+  sim.contacts().request_rebuild();
+  sim.contacts().refresh(p, sim.walls());
+  const auto after = histories(sim);
+  ASSERT_GT(before.size(), 40u);
+  EXPECT_GT(reversed_slots.size(), 40u);
+  EXPECT_EQ(before.size(), after.size());
+  for (const auto& [key, h] : before) {
+    const auto it = after.find(key);
+    ASSERT_NE(it, after.end());
+    EXPECT_EQ(it->second.shear_force, h.shear_force);
+    EXPECT_EQ(it->second.rolling_moment, h.rolling_moment);
+  }
+}
+TEST(Periodic, EveryHistorySurvivesASortingRebuild2D) { every_history_survives_a_sorting_rebuild<2>(); }
+TEST(Periodic, EveryHistorySurvivesASortingRebuild3D) { every_history_survives_a_sorting_rebuild<3>(); }
 
 TEST(Periodic, ABoxSideOfFewerThanThreeCellsIsRefused) {
   Simulation<3> sim(soft_periodic<3>(0.05, 1));  // cells of 2 rmax + skin >= 0.04 m
