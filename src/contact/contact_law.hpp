@@ -44,6 +44,12 @@ struct ContactHistory {
   Rot<Dim> rolling_moment{};  // [N m]
 };
 
+/// The history of a pair seen from its other particle (j: both act on it reversed).
+template <int Dim>
+ContactHistory<Dim> reversed(const ContactHistory<Dim>& h) {
+  return {-h.shear_force, -h.rolling_moment};
+}
+
 template <int Dim>
 struct ContactForce {
   Vec<Dim> force{};           // [N] total force on i (normal + shear)

@@ -29,12 +29,6 @@ struct HistoryIndex {
   }
 };
 
-/// The history of a pair seen from its other particle.
-template <int Dim>
-ContactHistory<Dim> reversed(const ContactHistory<Dim>& h) {
-  return {-h.shear_force, -h.rolling_moment};
-}
-
 template <int Dim>
 bool is_zero(const ContactHistory<Dim>& h) {
   return norm2(h.shear_force) == 0.0 && norm2(h.rolling_moment) == 0.0;

@@ -190,8 +190,7 @@ std::map<std::pair<ParticleId, ParticleId>, ContactHistory<Dim>> histories(const
   for (std::size_t k = 0; k < saved.pair_a.size(); ++k) {
     const ParticleId a = saved.pair_a[k], b = saved.pair_b[k];
     const auto& h = saved.pair_hist[k];
-    out[{std::min(a, b), std::max(a, b)}] =
-        a < b ? h : ContactHistory<Dim>{-h.shear_force, -h.rolling_moment};
+    out[{std::min(a, b), std::max(a, b)}] = a < b ? h : reversed(h);
   }
   return out;
 }
