@@ -104,6 +104,7 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_n_.assign(n_tris, Vec3{});
   m.tri_area_.assign(n_tris, 0.0);
   m.tri_vel_.assign(n_tris, 0.0);
+  m.tri_push_.assign(n_tris, Vec3{});
   m.tri_stiff_.assign(n_tris, 0.0);
   m.tri_heron_.assign(n_tris, 0.0);
 
@@ -255,71 +256,88 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const double vb = walls.plane_of(platens.bottom).velocity[2];
   const double vt = walls.plane_of(platens.top).velocity[2];
   const bool area_w = spec_.weights == NodeWeights::Area;
-  const bool equal_w = !stiff_w && !area_w;  // every raw weight 1: a node's weights all 1 / n
   const auto raw_weight = [&](std::uint32_t t) {
     return stiff_w ? tri_stiff_[t] : area_w ? tri_area_[t] : 1.0;
   };
   const double v_max = no_contact_speed<3>(servo, ctx.dt);
   const bool guard = spec_.overlap_guard > 0.0;
-  // The nodes' horizontal radii, once: limit_node_offset reads each node's for its six
-  // neighbours (the nodes do not move until the walls advance).
-  if (spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0) {
-    find_neighbours();
+  const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
+  // The node's vector area (its direction only) is read by the projection and the guard,
+  // unless the node's own horizontal radius stands in for it.
+  const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
+  find_neighbours();  // (and the active triangles of each node)
+  // The nodes' horizontal radii and their inverses, once, side by side (no chain of square
+  // roots and divisions through a node's velocity): limit_node_offset reads each node's for
+  // its six neighbours, and a node's radial direction is its horizontal position times the
+  // inverse (the nodes do not move until the walls advance).
+  const bool radii = limit || spec_.radial_nodes;
+  if (radii) {
     node_radius_.resize(nodes_.size());
-    for (int k = bottom_; k <= top_; ++k)
-      for (int j = 0; j < np_; ++j) {
-        const std::size_t i = local_node(k, j);
-        node_radius_[i] = horizontal_radius(walls.node_position(nodes_[i]));
-      }
+    node_inv_radius_.resize(nodes_.size());
+    for (std::size_t i = local_node(bottom_, 0), last = local_node(top_, np_ - 1); i <= last; ++i) {
+      const double r = horizontal_radius(walls.node_position(nodes_[i]));
+      node_radius_[i] = r;
+      node_inv_radius_[i] = r > 0.0 ? 1.0 / r : 0.0;
+    }
   }
+  // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
+  // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
+  // the sum of its raw weights).
+  for (std::size_t t = t_begin; t < t_end; ++t)
+    tri_push_[t] = (raw_weight(static_cast<std::uint32_t>(t)) * tri_vel_[t]) * tri_n_[t];
   for (int k = bottom_; k <= top_; ++k) {
     const bool vertex = k == bottom_ || k == top_;
     for (int j = 0; j < np_; ++j) {
       const std::size_t i = local_node(k, j);
-      const auto& inc = node_tris_[i];
-      const int cnt = node_tri_count_[i];
-      int n_active = 0;
+      const NodeNeighbours& nb = neighbours_[i];
       double weight_sum = 0.0, deepest = 0.0;
-      for (int q = 0; q < cnt; ++q) {
-        const std::uint32_t t = inc[static_cast<std::size_t>(q)];
-        if (!triangle_active(t)) continue;
-        ++n_active;
+      Vec3 v{}, normal{};
+      for (int q = 0; q < nb.tri_count; ++q) {
+        const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
         weight_sum += raw_weight(t);
+        v += tri_push_[t];
+        if (need_normal) normal += tri_area_[t] * tri_n_[t];
         if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
       }
-      // Equal weights: 1 / sum (= 1 / n) for every triangle, one division per node.
-      const double equal = equal_w && weight_sum > 0.0 ? 1.0 / weight_sum : 0.0;
-      Vec3 v{}, normal{};  // normal: the node's vector area (direction only)
-      for (int q = 0; q < cnt; ++q) {
-        const std::uint32_t t = inc[static_cast<std::size_t>(q)];
-        if (!triangle_active(t)) continue;
-        const double wgt = equal_w ? equal : weight_sum > 0.0 ? raw_weight(t) / weight_sum : 1.0 / n_active;
-        v += (wgt * tri_vel_[t]) * tri_n_[t];
-        normal += tri_area_[t] * tri_n_[t];
+      if (weight_sum > 0.0) {
+        v *= 1.0 / weight_sum;
+      } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
+        v = Vec3{};
+        for (int q = 0; q < nb.tri_count; ++q) {
+          const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
+          v += tri_vel_[t] * tri_n_[t];
+        }
+        v *= 1.0 / nb.tri_count;
       }
       if (vertex) {
         v[2] = 0.0;
         normal[2] = 0.0;
       }
       if (spec_.radial_nodes) {  // along the node's own horizontal radius: theta and z stay
-        const Vec3 h = horizontal(walls.node_position(nodes_[i]));
-        const double r = norm(h);
-        normal = r > 0.0 ? h / r : Vec3{};
+        normal = node_inv_radius_[i] * horizontal(walls.node_position(nodes_[i]));
+        if (spec_.project_normal) v = dot(v, normal) * normal;  // (a unit normal, or zero)
+      } else if (spec_.project_normal) {
+        const double l2 = dot(normal, normal);
+        v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
       }
-      const double l2 = dot(normal, normal);
-      if (spec_.project_normal) v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
-      if (stiff_w && servo.clamp && norm(v) > v_max) {
-        v *= v_max / norm(v);
-        clamped = true;
+      if (stiff_w && servo.clamp) {
+        if (const double s2 = dot(v, v); s2 > v_max * v_max) {  // (a root only when clamped)
+          v *= v_max / std::sqrt(s2);
+          clamped = true;
+        }
       }
       const bool held = guard && deepest > spec_.overlap_guard;
       if (held && dot(v, normal) < 0.0) {
         v = Vec3{};  // would push its deepest particle further in
         ++guarded_steps;
       }
-      if ((spec_.node_offset > 0.0 || (vertex && spec_.vertex_slope > 0.0)) &&
-          limit_node_offset(walls, k, i, v, !held, v_max, ctx.dt))
-        ++offset_limited_steps;
+      if (limit && (spec_.node_offset > 0.0 || vertex)) {
+        Vec3 bounded = v;  // (a copy: v itself stays out of memory)
+        if (limit_node_offset(walls, k, i, bounded, !held, v_max, ctx.dt)) {
+          v = bounded;
+          ++offset_limited_steps;
+        }
+      }
       if (vertex) v[2] = k == bottom_ ? vb : vt;
       walls.node_velocity(nodes_[i]) = v;
     }
@@ -336,6 +354,7 @@ void FlexibleMesh::find_neighbours() {
     for (int q = 0; q < node_tri_count_[i]; ++q) {
       const std::uint32_t t = node_tris_[i][static_cast<std::size_t>(q)];
       if (!triangle_active(t)) continue;
+      nb.tri[nb.tri_count++] = t;
       for (const std::uint32_t m : tri_nodes_[t]) {
         const auto seen = nb.node.begin() + nb.count;
         if (m == i || nb.count == 6 || std::find(nb.node.begin(), seen, m) != seen) continue;
@@ -369,8 +388,7 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
   if (n == 0) return false;
   r_mean /= n;
   const Vec3 x = walls.node_position(nodes_[i]);
-  const Vec3 h = horizontal(x);
-  const double r = norm(h);
+  const double r = node_radius_[i];
   if (r <= 0.0) return false;
   // The radii allowed: r_mean +- node_offset; for a vertex node also r_next +- slope * height
   // of its wall ring (where the two disagree, the slope: the end triangles matter more).
@@ -383,7 +401,7 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
     r_hi = std::min(r_hi, r_next + reach);
     if (r_lo > r_hi) r_lo = r_hi = std::clamp(r, r_next - reach, r_next + reach);
   }
-  const Vec3 e = h / r;
+  const Vec3 e = node_inv_radius_[i] * horizontal(x);
   const double vr = dot(v, e);
   // The radial speed that keeps r + vr dt within [r_lo, r_hi], no faster than the larger of
   // the servo's own speed and the clamp speed (a node outside is brought back, not snapped),

@@ -208,7 +208,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   /// vertex node, spec_.vertex_slope (inward only if `may_go_in`); true if it changed v.
   bool limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in, double v_max,
                          double dt) const;
-  /// neighbours_ for the active triangles, if a ring was retired since they were found.
+  /// neighbours_ (active triangles and neighbour nodes), if a ring was retired since they were found.
   void find_neighbours();
 
   FlexibleMeshSpec spec_;
@@ -227,11 +227,15 @@ class FlexibleMesh final : public LateralBoundary<3> {
   // Per-step scratch (preallocated in build).
   std::vector<double> ring_z_, ring_r_;  // per node ring: mean height, mean horizontal radius
   std::vector<double> node_radius_;      // per node: horizontal radius this step (control)
-  // Per node, for limit_node_offset: the other nodes of its active triangles in the order met
-  // (its sums run in that order), and which of them lie in another node ring. Found again
-  // when a wall ring is retired (rings_found_: the bottom_ and top_ they were found for).
+  std::vector<double> node_inv_radius_;  // and its inverse (0 on the axis)
+  // Per node: its active triangles (control's Eq. 20 sums, in node_tris_'s order) and, for
+  // limit_node_offset, the other nodes of those triangles in the order met (its sums run in
+  // that order) and which of them lie in another node ring. Found again when a wall ring is
+  // retired (rings_found_: the bottom_ and top_ they were found for).
   struct NodeNeighbours {
+    std::array<std::uint32_t, 6> tri{};
     std::array<std::uint32_t, 6> node{};
+    std::uint8_t tri_count = 0;
     std::uint8_t count = 0;
     std::uint8_t other_ring = 0;  // bit q: node[q] lies in another node ring
   };
@@ -240,6 +244,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;
   std::vector<double> tri_vel_;
+  std::vector<Vec3> tri_push_;     // control: raw weight x servo velocity x normal
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
   std::vector<double> tri_heron_;  // WSA: heron_area() of each triangle this step
   /// tri_n_, tri_area_ (and with `heron` tri_heron_) of active triangles [t, t + lanes<T>)

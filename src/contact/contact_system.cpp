@@ -745,7 +745,7 @@ void ContactSystem<Dim>::face_plane_lanes(const Walls<Dim>& walls, const PieceId
       f.weight = {at(wb), at(wc)};
       f.weight_offset = {simd::lane(offset_b, l), simd::lane(offset_c, l)};
       f.edge_scale = {simd::lane(scale_a, l), simd::lane(scale_b, l), simd::lane(scale_c, l)};
-      f.valid = simd::lane(length2, l) > 0.0;
+      if (!(simd::lane(length2, l) > 0.0)) f.invalidate();
     }
   } else {
     (void)walls, (void)p, (void)out;
@@ -755,7 +755,7 @@ void ContactSystem<Dim>::face_plane_lanes(const Walls<Dim>& walls, const PieceId
 /// The plane of triangle piece p into f (invalid for another kind or a degenerate triangle).
 template <int Dim>
 void ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f) {
-  f.valid = false;
+  f.invalidate();
   if constexpr (Dim == 3) {
     const Piece<Dim>& pc = walls.piece(p);
     if (!pc.active || pc.kind != PieceKind::Triangle) return;
@@ -773,7 +773,7 @@ void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
     for (PieceId p = 0; p < walls.piece_count(); ++p) {
       const Piece<Dim>& pc = walls.piece(p);
       if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
-      else face_[p].valid = false;
+      else face_[p].invalidate();
     }
     constexpr int L = simd::kWidth;
     std::size_t k = 0;
@@ -1538,7 +1538,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
                                      pc.nodes[1]);
       const double dist = std::sqrt(c.cp.distance2);
       bool outside = false;  // the centre is outside a triangle's plane (3D)
-      if constexpr (Dim == 3) outside = face_[p].valid && dot(c.cp.point - x, face_[p].normal) < 0.0;
+      if constexpr (Dim == 3) outside = face_[p].valid() && dot(c.cp.point - x, face_[p].normal) < 0.0;
       c.distance = dist;
       c.touching = dist < r && dist > 1e-12 * r;
       if (c.touching) c.normal = (c.cp.point - x) / dist;
@@ -1551,7 +1551,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           c.normal = dist > 1e-12 * r ? (x - c.cp.point) / dist : f.normal;
           c.distance = -dist;
           c.touching = c.distance > -r;
-        } else if (f.valid && !c.touching && dist <= 1e-12 * r) {  // on the face
+        } else if (f.valid() && !c.touching && dist <= 1e-12 * r) {  // on the face
           c.normal = f.normal;
           c.touching = true;
         }
@@ -1574,7 +1574,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       }
       const PieceKind kind = W.piece(p).kind;
       if constexpr (Dim == 3) {
-        if (kind == PieceKind::Triangle && face_[p].valid) {
+        if (kind == PieceKind::Triangle && face_[p].valid()) {
           const FacePlane& f = face_[p];  // this pass's plane of the triangle
           const double height = f.height(x);  // of the centre above it, > 0 outside
           if (f.beyond(height, r)) {

@@ -370,21 +370,24 @@ class ContactSystem {
   // the candidates farther from it than their radius, takes the one-sided test from it, finds
   // a centre above the face's interior from its barycentric weights without the general
   // closest-point routine, and culls one past an edge's line by more than its radius.
-  struct FacePlane {
+  // 128 bytes: two cache lines, read together by wall_rows.
+  struct alignas(64) FacePlane {
     V normal{};                       // outward unit normal: (b - a) x (c - a) normalised
     double offset = 0.0;              // normal . a
     std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
     std::array<double, 2> weight_offset{};
     // Per unit weight squared, the squared distance in the plane from the line of the edge
     // opposite node a (b, c): a point of weight w < 0 lies w^2 edge_scale[k] from that line.
+    // All > 0 for an active triangle of non-zero area; edge_scale[0] = 0 marks any other piece.
     std::array<double, 3> edge_scale{};
-    bool valid = false;               // an active triangle of non-zero area
 
+    bool valid() const { return edge_scale[0] > 0.0; }
+    void invalidate() { edge_scale[0] = 0.0; }
     /// Signed distance of x from the plane (> 0 outside).
     double height(const V& x) const { return dot(normal, x) - offset; }
     /// A sphere of radius r at height h cannot touch the triangle: farther from its plane than
     /// r (a margin above roundoff), so farther still from the triangle, on either side.
-    bool beyond(double h, double r) const { return valid && std::abs(h) > r * (1.0 + 1e-9); }
+    bool beyond(double h, double r) const { return valid() && std::abs(h) > r * (1.0 + 1e-9); }
     /// The same for a centre at height h whose projection has weights w (a, b, c), some of
     /// them negative: outside an edge's line, the triangle is at least that line's distance
     /// away in the plane (valid triangles only).
