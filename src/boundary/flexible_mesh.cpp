@@ -208,9 +208,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const std::size_t t_begin = static_cast<std::size_t>(bottom_) * per_ring;
   const std::size_t t_end = static_cast<std::size_t>(top_) * per_ring;
 
-  // Ring means (heights, radii) of the active node rings.
-  for (int k = bottom_; k <= top_; ++k)
-    ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)]);
+  // Ring means (heights, radii) of the active node rings: the frustum areas of WRA.
+  if (spec_.servo == MeshServo::Ring)
+    for (int k = bottom_; k <= top_; ++k)
+      ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)]);
 
   // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted
   // piece. WSA: the Heron areas of the servo too. simd::kWidth triangles at a time.
@@ -241,14 +242,16 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       for (std::size_t t = t0; t < t0 + per_ring; ++t) tri_vel_[t] = out.velocity;
     }
   } else {
+    const double v0 = no_contact_speed<3>(piece_servo, ctx.dt);
+    const double virtual_stiffness = servo.kn_wall / (servo.d50 * servo.d50);  // per area
     for (std::size_t t = t_begin; t < t_end; ++t) {
       const double s = tri_heron_[t];
+      const double per_area = s > 0.0 ? 1.0 / s : 0.0;  // (one division for the pressure and the weight)
       const PieceLoad<3>& l = walls.load(tris_[t]);
-      const ServoOutput out =
-          servo_velocity<3>(piece_servo, s > 0.0 ? l.normal_force / s : 0.0, s, l.kn_sum, ctx.dt);
+      const ServoOutput out = servo_velocity_at(piece_servo, v0, l.normal_force * per_area, s, l.kn_sum, ctx.dt);
       clamped = clamped || out.clamped;
       tri_vel_[t] = out.velocity;
-      tri_stiff_[t] = s > 0.0 ? (out.virtual_stiffness ? servo.kn_wall / (servo.d50 * servo.d50) : l.kn_sum / s) : 0.0;
+      tri_stiff_[t] = s > 0.0 ? (out.virtual_stiffness ? virtual_stiffness : l.kn_sum * per_area) : 0.0;
     }
   }
 

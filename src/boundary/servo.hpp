@@ -45,10 +45,10 @@ double no_contact_speed(const ServoSettings& s, double dt) {
   return s.relaxation * d * s.target_pa / (s.kn_wall * dt);
 }
 
-template <int Dim>
-ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt,
-                           ServoState* state = nullptr) {
-  const double v0 = no_contact_speed<Dim>(s, dt);
+/// The servo velocity of a piece, v0 = no_contact_speed<Dim>(s, dt) given (a loop over many
+/// pieces finds it once).
+inline ServoOutput servo_velocity_at(const ServoSettings& s, double v0, double sigma_cur_pa, double area,
+                                     double kn_sum, double dt, ServoState* state = nullptr) {
   ServoOutput out;
   if (kn_sum <= 0.0) {
     out.velocity = -v0;
@@ -67,6 +67,12 @@ ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double a
     if (integrate) state->error_sum -= error;  // anti-windup
   }
   return out;
+}
+
+template <int Dim>
+ServoOutput servo_velocity(const ServoSettings& s, double sigma_cur_pa, double area, double kn_sum, double dt,
+                           ServoState* state = nullptr) {
+  return servo_velocity_at(s, no_contact_speed<Dim>(s, dt), sigma_cur_pa, area, kn_sum, dt, state);
 }
 
 }  // namespace flexdem

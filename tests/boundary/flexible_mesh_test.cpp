@@ -773,7 +773,8 @@ TEST(FlexibleMesh, TheTriangleGeometryOfEachStepIsTheScalarFormulasToTheBit) {
     EXPECT_EQ(rig.mesh.triangle_areas()[t], 0.5 * len) << "triangle " << t;
     const double s = FlexibleMesh::heron_area(a, b, c);
     const PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
-    const ServoOutput want = servo_velocity<3>(sv, l.normal_force / s, s, l.kn_sum, kDt);
+    // (the pressure as the force times the inverse area, which also gives the stiffness weight)
+    const ServoOutput want = servo_velocity<3>(sv, l.normal_force * (1.0 / s), s, l.kn_sum, kDt);
     EXPECT_FALSE(want.clamped);
     EXPECT_EQ(rig.mesh.triangle_velocities()[t], want.velocity) << "triangle " << t;
   }
