@@ -1557,6 +1557,37 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         }
       }
     };
+    // Shared edges and vertices: a face contact on a piece that holds the
+    // feature wins; otherwise the feature's contact counts once, its load split.
+    auto holds = [&](const Candidate& c, const Feature& f) {
+      const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
+      return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
+    };
+    // A touching face contact of the row (one applied already or a candidate) holds f.
+    auto a_face_holds = [&](const Feature& f, const Candidate* except) {
+      for (const std::uint32_t e : faces_now)
+        if (piece_has_feature(W.piece(wall_piece_[e]).nodes, Dim, f)) return true;
+      for (const Candidate& o : cand)
+        if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
+      return false;
+    };
+    // The edge of a triangle whose plane the centre projects past that edge's line only (one
+    // weight below zero by more than roundoff, two above): into `edge`, true if there is one.
+    auto past_one_edge = [&](const std::array<double, 3>& w, const std::array<NodeId, 3>& nodes, Feature& edge) {
+      int k = -1;  // the node of the weight below zero
+      for (int q = 0; q < 3; ++q) {
+        const double wq = w[static_cast<std::size_t>(q)];
+        if (wq < -kClear) {
+          if (k >= 0) return false;
+          k = q;
+        } else if (!(wq > kClear)) {
+          return false;
+        }
+      }
+      if (k < 0) return false;
+      edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)], nodes[static_cast<std::size_t>((k + 2) % 3)]);
+      return true;
+    };
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       if constexpr (Dim == 3) {
@@ -1614,6 +1645,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             clear(e);
             continue;
           }
+          // Past one edge's line only, an edge a touching face contact found before it in the
+          // row holds: it would be dropped below whatever its closest point (held_by_a_face),
+          // so it is cleared now, without a candidate (the membrane's usual case).
+          if (Feature edge; past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge) && a_face_holds(edge, nullptr)) {
+            clear(e);
+            continue;
+          }
           Candidate& c = cand.emplace_back();
           c.entry = e;
           c.cp.weights = {wa, wb, wc};  // (the closest point's, once found)
@@ -1636,20 +1674,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         closest(c);  // a segment, or a triangle without a plane (degenerate)
       }
     }
-    // Shared edges and vertices: a face contact on a piece that holds the
-    // feature wins; otherwise the feature's contact counts once, its load split.
-    auto holds = [&](const Candidate& c, const Feature& f) {
-      const Piece<Dim>& pc = W.piece(wall_piece_[c.entry]);
-      return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
-    };
-    // A touching face contact of the row (one applied already or a candidate) holds f.
-    auto a_face_holds = [&](const Feature& f, const Candidate* except) {
-      for (const std::uint32_t e : faces_now)
-        if (piece_has_feature(W.piece(wall_piece_[e]).nodes, Dim, f)) return true;
-      for (const Candidate& o : cand)
-        if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
-      return false;
-    };
     if constexpr (Dim == 3) {
       // A triangle whose plane the centre projects past one edge's line only (one weight below
       // zero by more than roundoff, two above) is closest to that edge, at a point of it or at
@@ -1657,21 +1681,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       // contact would be dropped below whatever the point: its closest point is not needed
       // (the membrane's usual case: a particle on one face near its neighbour's edge).
       auto held_by_a_face = [&](const Candidate& c) {
-        int k = -1;  // the node of the weight below zero
-        for (int q = 0; q < 3; ++q) {
-          const double w = c.cp.weights[static_cast<std::size_t>(q)];
-          if (w < -kClear) {
-            if (k >= 0) return false;
-            k = q;
-          } else if (!(w > kClear)) {
-            return false;
-          }
-        }
-        if (k < 0) return false;
-        const auto& nodes = W.piece(wall_piece_[c.entry]).nodes;
-        const Feature edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)],
-                                          nodes[static_cast<std::size_t>((k + 2) % 3)]);
-        return a_face_holds(edge, &c);
+        Feature edge;
+        return past_one_edge(c.cp.weights, W.piece(wall_piece_[c.entry]).nodes, edge) && a_face_holds(edge, &c);
       };
       for (Candidate& c : cand) {
         if (!c.pending) continue;
