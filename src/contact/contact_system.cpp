@@ -666,11 +666,15 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
   wall_gap_.assign(nw, -std::numeric_limits<double>::infinity());
-  for (const WallRow& row : wall_rows_) {
+  for (WallRow& row : wall_rows_) {
     if (!row.meshed) continue;
-    for (std::uint32_t e = row.first; e < row.last; ++e)
+    double least = std::numeric_limits<double>::infinity();
+    for (std::uint32_t e = row.first; e < row.last; ++e) {
       if (on_nodes(walls.piece(wall_piece_[e]).kind))
         wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
+      least = std::min(least, wall_gap_[e]);
+    }
+    row.min_gap = least;
   }
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = wall_start_[k], e_end = wall_start_[k + 1];
@@ -697,6 +701,14 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
+  // An entry clear of its piece at the build does not touch in the next pass, which would clear
+  // its history: cleared here, so that a row wall_rows skips whole (WallRow::min_gap) holds
+  // none (the same bits).
+  for (std::size_t e = 0; e < nw; ++e)
+    if (wall_gap_[e] > 0.0) {
+      wall_hist_[e] = ContactHistory<Dim>{};
+      wall_fn_[e] = 0.0;
+    }
   row_id_ = particles.id;
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
@@ -1518,13 +1530,16 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       }
       continue;
     }
-    cand.clear();
-    faces_now.clear();
     // How far the row's mesh pieces can have come since the build (wall_gap_), less the centre's
     // displacement (compared squared), the growth, the piece's motion and a margin above the
     // roundoff of the distances: an entry with a larger gap does not touch, and nothing else of
-    // it is read.
+    // it is read. A row whose least gap is larger, with the motion of the walls that moved
+    // most, touches nothing: skipped whole (a quarter of the rows of a membrane; its entries'
+    // histories were cleared at the build and stay so).
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
+    if (const double g = it->min_gap - slack - W.max_motion(); g > 0.0 && g * g > moved2) continue;
+    cand.clear();
+    faces_now.clear();
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
     // whether it touches (one-sided for triangles).
     auto closest = [&](Candidate& c) {

@@ -24,6 +24,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -333,6 +334,9 @@ class ContactSystem {
     bool meshed;                      // some of them segments or triangles
     V x0{};                           // meshed: the centre and the radius at the build (wall_gap_),
     double r0 = 0.0;                  //   here to be read in row order, not gathered from the slot
+    // Meshed: the least wall_gap_ of the row's entries (-inf with an entry of another kind):
+    // while the centre, its growth and the walls' motion have not used it up, no entry touches.
+    double min_gap = -std::numeric_limits<double>::infinity();
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 

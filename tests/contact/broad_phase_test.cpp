@@ -94,18 +94,26 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
 // A wall contact's history survives a rebuild while it touches, and is gone once it stops
 // touching, even when the rebuild came between (the rebuild carries the normal force that marks
 // a history; without it the history would outlive the contact): touching again starts afresh.
-TEST(ContactHistory, AWallHistoryCarriedByARebuildEndsWithItsContact) {
-  auto make = [] {
+// On a plane, and on a triangle, whose row the pass skips whole while none of its entries can
+// touch (WallRow::min_gap): there the rebuild clears the history of an entry clear of its piece
+// (fails without it: the skipped row keeps the last contact's).
+void a_wall_history_carried_by_a_rebuild_ends_with_its_contact(bool triangle) {
+  auto make = [triangle] {
     SimulationSettings<3> s;
     s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
     s.contact.skin = 0.05;
     s.motion.local_damping = 0.0;
     s.dt = 1e-4;
     Simulation<3> sim(s);
-    Plane<3> floor;
-    floor.normal = Vec3{{0, 0, 1}};
-    sim.walls().add_plane(floor);
-    const std::size_t slot = sim.particles().add(0, Vec3{{0, 0, 0.099}}, 0.1, 2650.0);  // 1 mm into the floor
+    if (triangle) {  // z = 0, outward normal -z (the particle inside, above it)
+      Walls<3>& w = sim.walls();
+      w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
+    } else {
+      Plane<3> floor;
+      floor.normal = Vec3{{0, 0, 1}};
+      sim.walls().add_plane(floor);
+    }
+    const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, 0.099}}, 0.1, 2650.0);  // 1 mm into the floor
     sim.particles().fixed[slot] = 1;              // held where it is,
     sim.particles().velocity[slot][0] = 0.01;     // but sliding as far as the law sees
     sim.initialize();
@@ -132,6 +140,12 @@ TEST(ContactHistory, AWallHistoryCarriedByARebuildEndsWithItsContact) {
   fresh.step();
   EXPECT_EQ(b.contacts().stats().wall_contacts, 1u);
   EXPECT_EQ(b.walls().load(0).force, fresh.walls().load(0).force);
+}
+TEST(ContactHistory, AWallHistoryCarriedByARebuildEndsWithItsContact) {
+  a_wall_history_carried_by_a_rebuild_ends_with_its_contact(false);
+}
+TEST(ContactHistory, AMeshHistoryCarriedByARebuildEndsWithItsContact) {
+  a_wall_history_carried_by_a_rebuild_ends_with_its_contact(true);
 }
 
 }  // namespace
