@@ -666,16 +666,6 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
   wall_gap_.assign(nw, -std::numeric_limits<double>::infinity());
-  for (WallRow& row : wall_rows_) {
-    if (!row.meshed) continue;
-    double least = std::numeric_limits<double>::infinity();
-    for (std::uint32_t e = row.first; e < row.last; ++e) {
-      if (on_nodes(walls.piece(wall_piece_[e]).kind))
-        wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
-      least = std::min(least, wall_gap_[e]);
-    }
-    row.min_gap = least;
-  }
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = wall_start_[k], e_end = wall_start_[k + 1];
     if (b == e_end) continue;
@@ -701,14 +691,24 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
-  // An entry clear of its piece at the build does not touch in the next pass, which would clear
-  // its history: cleared here, so that a row wall_rows skips whole (WallRow::min_gap) holds
-  // none (the same bits).
-  for (std::size_t e = 0; e < nw; ++e)
-    if (wall_gap_[e] > 0.0) {
-      wall_hist_[e] = ContactHistory<Dim>{};
-      wall_fn_[e] = 0.0;
+  // The mesh entries' gaps and each meshed row's least (after the histories came over). An entry
+  // clear of its piece at the build does not touch in the next pass, which would clear its
+  // history: cleared here, so that a row wall_rows skips whole (WallRow::min_gap) holds none
+  // (the same bits). Only mesh entries have a gap; the others keep -inf.
+  for (WallRow& row : wall_rows_) {
+    if (!row.meshed) continue;
+    double least = std::numeric_limits<double>::infinity();
+    for (std::uint32_t e = row.first; e < row.last; ++e) {
+      if (on_nodes(walls.piece(wall_piece_[e]).kind))
+        wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
+      if (wall_gap_[e] > 0.0) {
+        wall_hist_[e] = ContactHistory<Dim>{};
+        wall_fn_[e] = 0.0;
+      }
+      least = std::min(least, wall_gap_[e]);
     }
+    row.min_gap = least;
+  }
   row_id_ = particles.id;
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
