@@ -203,15 +203,59 @@ void FlexibleMesh::triangle_lanes(const Walls<3>& walls, std::size_t t, bool her
   }
 }
 
+template <class T>
+void FlexibleMesh::node_radius_lanes(const Walls<3>& walls, std::size_t i, bool inverses) {
+  // Each lane horizontal_radius(x) and its inverse (0 on the axis), in their operations.
+  constexpr int L = simd::lanes<T>;
+  const auto at = [&](int d) {
+    return simd::make<T>([&](int l) { return walls.node_position(nodes_[i + static_cast<std::size_t>(l)])[d]; });
+  };
+  const T x = at(0), y = at(1);
+  const T r = simd::sqrt(x * x + y * y);
+  const T zero = simd::splat<T>(0.0);
+  const auto off_axis = r > zero;
+  const T inv = simd::select(off_axis, simd::splat<T>(1.0) / simd::select(off_axis, r, simd::splat<T>(1.0)), zero);
+  for (int l = 0; l < L; ++l) {
+    node_radius_[i + static_cast<std::size_t>(l)] = simd::lane(r, l);
+    if (inverses) node_inv_radius_[i + static_cast<std::size_t>(l)] = simd::lane(inv, l);
+  }
+}
+
+void FlexibleMesh::node_radii(const Walls<3>& walls, bool inverses) {
+  node_radius_.resize(nodes_.size());
+  if (inverses) node_inv_radius_.resize(nodes_.size());
+  std::size_t i = local_node(bottom_, 0);
+  const std::size_t end = local_node(top_, np_ - 1) + 1;
+  for (; i + simd::kWidth <= end; i += simd::kWidth) node_radius_lanes<simd::wide>(walls, i, inverses);
+  for (; i < end; ++i) node_radius_lanes<double>(walls, i, inverses);
+}
+
 void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
   const std::size_t t_begin = static_cast<std::size_t>(bottom_) * per_ring;
   const std::size_t t_end = static_cast<std::size_t>(top_) * per_ring;
 
-  // Ring means (heights, radii) of the active node rings: the frustum areas of WRA.
-  if (spec_.servo == MeshServo::Ring)
-    for (int k = bottom_; k <= top_; ++k)
-      ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)]);
+  // The nodes' horizontal radii (and, where read, their inverses), once, side by side (no
+  // chain of square roots and divisions through a node's velocity): the ring means read them,
+  // limit_node_offset reads each node's for its six neighbours, and a node's radial direction is
+  // its horizontal position times the inverse (the nodes do not move until the walls advance).
+  const bool ring = spec_.servo == MeshServo::Ring;
+  const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
+  const bool inverses = limit || spec_.radial_nodes;
+  if (ring || inverses) node_radii(walls, inverses);
+  // Ring means (heights, radii) of the active node rings: the frustum areas of WRA (the sums of
+  // ring_stats, in its order).
+  if (ring)
+    for (int k = bottom_; k <= top_; ++k) {
+      double sz = 0.0, sr = 0.0;
+      const std::size_t base = static_cast<std::size_t>(k * np_);
+      for (std::size_t i = base; i < base + static_cast<std::size_t>(np_); ++i) {
+        sz += walls.node_position(nodes_[i])[2];
+        sr += node_radius_[i];
+      }
+      ring_z_[static_cast<std::size_t>(k)] = sz / np_;
+      ring_r_[static_cast<std::size_t>(k)] = sr / np_;
+    }
 
   // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted
   // piece. WSA: the Heron areas of the servo too. simd::kWidth triangles at a time.
@@ -264,25 +308,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   };
   const double v_max = no_contact_speed<3>(servo, ctx.dt);
   const bool guard = spec_.overlap_guard > 0.0;
-  const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
   // The node's vector area (its direction only) is read by the projection and the guard,
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
   find_neighbours();  // (and the active triangles of each node)
-  // The nodes' horizontal radii and their inverses, once, side by side (no chain of square
-  // roots and divisions through a node's velocity): limit_node_offset reads each node's for
-  // its six neighbours, and a node's radial direction is its horizontal position times the
-  // inverse (the nodes do not move until the walls advance).
-  const bool radii = limit || spec_.radial_nodes;
-  if (radii) {
-    node_radius_.resize(nodes_.size());
-    node_inv_radius_.resize(nodes_.size());
-    for (std::size_t i = local_node(bottom_, 0), last = local_node(top_, np_ - 1); i <= last; ++i) {
-      const double r = horizontal_radius(walls.node_position(nodes_[i]));
-      node_radius_[i] = r;
-      node_inv_radius_[i] = r > 0.0 ? 1.0 / r : 0.0;
-    }
-  }
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
   // the sum of its raw weights).

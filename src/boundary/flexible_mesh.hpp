@@ -251,6 +251,10 @@ class FlexibleMesh final : public LateralBoundary<3> {
   /// from the node positions, each lane the IEEE operations of the scalar expressions.
   template <class T>
   void triangle_lanes(const Walls<3>& walls, std::size_t t, bool heron);
+  /// node_radius_ (and node_inv_radius_ if `inverses`) of the active nodes.
+  void node_radii(const Walls<3>& walls, bool inverses);
+  template <class T>
+  void node_radius_lanes(const Walls<3>& walls, std::size_t i, bool inverses);
 };
 
 }  // namespace flexdem

@@ -598,7 +598,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
-    std::vector<std::pair<std::uint32_t, PieceId>> mine = std::move(near_by_thread_[static_cast<std::size_t>(t)]);
+    std::vector<std::pair<std::uint32_t, NearPiece>> mine = std::move(near_by_thread_[static_cast<std::size_t>(t)]);
     mine.clear();  // (a local, as the pairs' lists above)
     const SlotRange own = block(t, n, m);
     for (PieceId p = 0; p < walls.piece_count(); ++p) {
@@ -607,14 +607,14 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       if (pc.kind == PieceKind::Plane) {
         const Plane<Dim>& pl = walls.plane_of(p);
         for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
-          if (plane_distance(pl, particles.position[i]).distance < particles.radius[i] + skin) mine.push_back({i, p});
+          if (plane_distance(pl, particles.position[i]).distance < particles.radius[i] + skin) mine.push_back({i, {p}});
         continue;
       }
       if (pc.kind == PieceKind::Cylinder) {
         const Cylinder& cyl = walls.cylinder_of(p);
         for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
           if (cylinder_distance(cyl, particles.position[i]).distance < particles.radius[i] + skin)
-            mine.push_back({i, p});
+            mine.push_back({i, {p}});
         continue;
       }
       if (static_cast<int>(p % static_cast<PieceId>(m)) != t) continue;
@@ -636,7 +636,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
         const double r = particles.radius[i] + skin;
         if (f.beyond(f.height(particles.position[i]), r)) return;
-        if (closest_on_piece(walls, p, particles.position[i]).distance2 < r * r) mine.push_back({i, p});
+        if (const double d2 = closest_on_piece(walls, p, particles.position[i]).distance2; d2 < r * r)
+          mine.push_back({i, {p, d2}});
       });
     }
     near_by_thread_[static_cast<std::size_t>(t)] = std::move(mine);
@@ -649,9 +650,11 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   reserve_for(wall_fn_, near.size());
   reserve_for(wall_point_, near.size());
   reserve_for(wall_gap_, near.size());
-  counting_csr(n, near, wall_start_, wall_piece_);
-  sort_rows(wall_start_, wall_piece_, [](PieceId p) { return p; });
-  const std::size_t nw = wall_piece_.size();
+  counting_csr(n, near, wall_start_, near_rows_);
+  sort_rows(wall_start_, near_rows_, [](const NearPiece& c) { return c.piece; });
+  const std::size_t nw = near_rows_.size();
+  wall_piece_.resize(nw);
+  for (std::size_t e = 0; e < nw; ++e) wall_piece_[e] = near_rows_[e].piece;
   wall_rows_.clear();
   for (std::size_t k = 0; k < n; ++k) {
     if (wall_start_[k + 1] == wall_start_[k]) continue;
@@ -700,7 +703,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     double least = std::numeric_limits<double>::infinity();
     for (std::uint32_t e = row.first; e < row.last; ++e) {
       if (on_nodes(walls.piece(wall_piece_[e]).kind))
-        wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
+        wall_gap_[e] = std::sqrt(near_rows_[e].distance2) - row.r0;  // (row.x0: the centre the search saw)
       if (wall_gap_[e] > 0.0) {
         wall_hist_[e] = ContactHistory<Dim>{};
         wall_fn_[e] = 0.0;
@@ -1422,10 +1425,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     int owner = -1;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
     int shares = 1;   // pieces the owned contact is split among
   };
-  std::vector<Candidate> cand;  // per call: the threads run wall_rows side by side
-  cand.reserve(16);
-  std::vector<std::uint32_t> faces_now;  // a row's face contacts applied as found (3D), see below
-  faces_now.reserve(16);
+  // Per thread (the threads run wall_rows side by side), kept between calls: a force pass calls
+  // it once per block of rows, and two allocations per call cost more than a block's rows.
+  thread_local std::vector<Candidate> cand;
+  thread_local std::vector<std::uint32_t> faces_now;  // a row's face contacts applied as found (3D), see below
   PassStats s = st;
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
   // among p and the pieces that merged into it). Inlined: called, its arguments went through

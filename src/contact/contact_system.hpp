@@ -366,8 +366,15 @@ class ContactSystem {
   std::vector<std::vector<Found>> found_;                    // per thread
   std::vector<std::vector<std::uint32_t>> row_count_;        // per thread: its pairs per row, then its place in each
   ChunkShares build_shares_;                                 // rebuild()'s
-  std::vector<std::pair<std::uint32_t, PieceId>> near_;      // particle-wall candidates
-  std::vector<std::vector<std::pair<std::uint32_t, PieceId>>> near_by_thread_;  // their parts, per thread
+  // A particle's candidate piece and, for a mesh piece, the squared distance of its centre
+  // from the piece at the build (the search finds it; the gap is its root less the radius).
+  struct NearPiece {
+    PieceId piece = 0;
+    double distance2 = 0.0;
+  };
+  std::vector<std::pair<std::uint32_t, NearPiece>> near_;      // particle-wall candidates
+  std::vector<std::vector<std::pair<std::uint32_t, NearPiece>>> near_by_thread_;  // their parts, per thread
+  std::vector<NearPiece> near_rows_;                           // the candidates row by row
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
   // The plane of each triangle piece in this force pass (indexed by piece; 3D): wall_rows culls
