@@ -303,9 +303,9 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const double vb = walls.plane_of(platens.bottom).velocity[2];
   const double vt = walls.plane_of(platens.top).velocity[2];
   const bool area_w = spec_.weights == NodeWeights::Area;
-  const auto raw_weight = [&](std::uint32_t t) {
-    return stiff_w ? tri_stiff_[t] : area_w ? tri_area_[t] : 1.0;
-  };
+  // Each triangle's raw weight, from one array chosen once (none: every weight 1). A choice per
+  // read kept the loops below from running several triangles at a time.
+  const double* weights = stiff_w ? tri_stiff_.data() : area_w ? tri_area_.data() : nullptr;
   const double v_max = no_contact_speed<3>(servo, ctx.dt);
   const bool guard = spec_.overlap_guard > 0.0;
   // The node's vector area (its direction only) is read by the projection and the guard,
@@ -315,8 +315,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
   // the sum of its raw weights).
-  for (std::size_t t = t_begin; t < t_end; ++t)
-    tri_push_[t] = (raw_weight(static_cast<std::uint32_t>(t)) * tri_vel_[t]) * tri_n_[t];
+  if (weights)
+    for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = (weights[t] * tri_vel_[t]) * tri_n_[t];
+  else
+    for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
   for (int k = bottom_; k <= top_; ++k) {
     const bool vertex = k == bottom_ || k == top_;
     for (int j = 0; j < np_; ++j) {
@@ -324,9 +326,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       const NodeNeighbours& nb = neighbours_[i];
       double weight_sum = 0.0, deepest = 0.0;
       Vec3 v{}, normal{};
+      if (!weights) weight_sum = nb.tri_count;  // (a sum of ones, exact)
       for (int q = 0; q < nb.tri_count; ++q) {
         const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-        weight_sum += raw_weight(t);
+        if (weights) weight_sum += weights[t];
         v += tri_push_[t];
         if (need_normal) normal += tri_area_[t] * tri_n_[t];
         if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
