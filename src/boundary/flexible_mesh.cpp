@@ -125,13 +125,13 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   return m;
 }
 
-void FlexibleMesh::ring_stats(const Walls<3>& w, int k, double& z, double& r) const {
+void FlexibleMesh::ring_stats(const Walls<3>& w, int k, double& z, double& r, const double* radii) const {
   double sz = 0.0, sr = 0.0;
   const std::size_t base = static_cast<std::size_t>(k * np_);
-  for (int j = 0; j < np_; ++j) {
-    const Vec3& x = w.node_position(nodes_[base + static_cast<std::size_t>(j)]);
+  for (std::size_t i = base; i < base + static_cast<std::size_t>(np_); ++i) {
+    const Vec3& x = w.node_position(nodes_[i]);
     sz += x[2];
-    sr += horizontal_radius(x);
+    sr += radii ? radii[i] : horizontal_radius(x);
   }
   z = sz / np_;
   r = sr / np_;
@@ -243,19 +243,11 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
   const bool inverses = limit || spec_.radial_nodes;
   if (ring || inverses) node_radii(walls, inverses);
-  // Ring means (heights, radii) of the active node rings: the frustum areas of WRA (the sums of
-  // ring_stats, in its order).
+  // Ring means (heights, radii) of the active node rings: the frustum areas of WRA.
   if (ring)
-    for (int k = bottom_; k <= top_; ++k) {
-      double sz = 0.0, sr = 0.0;
-      const std::size_t base = static_cast<std::size_t>(k * np_);
-      for (std::size_t i = base; i < base + static_cast<std::size_t>(np_); ++i) {
-        sz += walls.node_position(nodes_[i])[2];
-        sr += node_radius_[i];
-      }
-      ring_z_[static_cast<std::size_t>(k)] = sz / np_;
-      ring_r_[static_cast<std::size_t>(k)] = sr / np_;
-    }
+    for (int k = bottom_; k <= top_; ++k)
+      ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)],
+                 node_radius_.data());
 
   // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted
   // piece. WSA: the Heron areas of the servo too. simd::kWidth triangles at a time.

@@ -196,7 +196,8 @@ class FlexibleMesh final : public LateralBoundary<3> {
     const std::size_t per_ring = 2 * static_cast<std::size_t>(np_);
     return t >= static_cast<std::size_t>(bottom_) * per_ring && t < static_cast<std::size_t>(top_) * per_ring;
   }
-  void ring_stats(const Walls<3>& w, int k, double& z, double& r) const;
+  /// Mean height and horizontal radius of node ring k (the radii from `radii`, by local node, if given).
+  void ring_stats(const Walls<3>& w, int k, double& z, double& r, const double* radii = nullptr) const;
   /// Squared least distance of the axis from triangle t's horizontal image (its edges).
   double triangle_axis_distance2(const Walls<3>& w, std::size_t t) const;
   double frustum(double zd, double rd, double zu, double ru) const;
