@@ -50,6 +50,8 @@ bool piece_has_feature(const std::array<NodeId, 3>& nodes, int count, const Feat
 template <int Dim>
 typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<Dim>& p) const {
   Saved s;
+  s.build_id = row_id_;
+  s.build_position = pos_at_build_;
   for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
     for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
       const ContactHistory<Dim> h = pair_history(e);
@@ -128,6 +130,7 @@ void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRa
   const V* x0 = pos_at_build_.data();
   const double* r = particles.radius.data();
   const double* r0 = radius_at_build_.data();
+  const double* w = skin_weight_.data();
   // Four maxima of each in registers (the references may alias the arrays: through them the
   // maxima were stored and reloaded at every slot, a chain through memory; 4.6% of a 3D run).
   // A maximum is the same whatever the grouping.
@@ -136,11 +139,11 @@ void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRa
   std::size_t i = items.first;
   for (; i + kWays <= items.last; i += kWays)
     for (std::size_t k = 0; k < kWays; ++k) {
-      m[k] = std::max(m[k], norm2(x[i + k] - x0[i + k]));
+      m[k] = std::max(m[k], norm2(x[i + k] - x0[i + k]) * w[i + k]);
       g[k] = std::max(g[k], r[i + k] - r0[i + k]);
     }
   for (; i < items.last; ++i) {
-    m[0] = std::max(m[0], norm2(x[i] - x0[i]));
+    m[0] = std::max(m[0], norm2(x[i] - x0[i]) * w[i]);
     g[0] = std::max(g[0], r[i] - r0[i]);
   }
   d2 = std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
@@ -149,8 +152,21 @@ void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRa
 
 template <int Dim>
 bool ContactSystem<Dim>::skin_used_up(double d2max, double grown, const Walls<Dim>& walls) const {
+  // Particle i has moved at most a s_i (a = dmax / s_half, with the growth), its own skin at
+  // least s_half: a pair listed neither way had a gap of s_i + s_j at the build, still open
+  // while a <= 1. A piece p has moved at most m_p, with a gap of s_i + s_p: still open while
+  // m_p - s_p <= (1 - a) s_i, at worst s_i = s_half. For a mesh piece m_p - s_p is at most the
+  // largest of its nodes' displacement less their own skin (s_p is the largest own skin).
+  const double half = 0.5 * settings_.skin;
   const double dmax = std::sqrt(d2max) + grown;
-  return 2.0 * dmax > settings_.skin || dmax + walls.max_motion() > settings_.skin;
+  if (dmax > half) return true;
+  const double open = half - dmax;  // (1 - a) s_half
+  if (walls.max_motion() - half <= open) return false;  // every own skin at least s_half
+  const std::span<const double> disp = walls.node_displacements();
+  if (disp.size() != node_skin_.size()) return true;  // not known
+  double excess = walls.rigid_motion() - half;
+  for (std::size_t k = 0; k < disp.size(); ++k) excess = std::max(excess, disp[k] - node_skin_[k]);
+  return excess > open;
 }
 
 template <int Dim>
@@ -299,10 +315,49 @@ void counting_csr(std::size_t rows, const std::vector<std::pair<std::uint32_t, T
 }  // namespace
 
 template <int Dim>
+void ContactSystem<Dim>::own_skins(const ParticleStore<Dim>& particles, const Walls<Dim>& walls,
+                                   const std::vector<std::uint32_t>& old_of, std::size_t old_rows) {
+  const std::size_t n = particles.size();
+  const double half = 0.5 * settings_.skin;
+  const double factor = settings_.own_skin_factor;
+  const double rmax = particles.max_radius();
+  // Particles: `factor` times the displacement over the last lists' life (through a periodic
+  // seam, the nearest image's), at most half the skin plus rmax - r_i (so that r_i + s_i
+  // stays within rmax + s_half, and every pair's reach within the cells' size).
+  reach_.resize(n);
+  skin_weight_.resize(n);
+  const bool known = factor > 0.0 && pos_at_build_.size() == old_rows;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double r = particles.radius[k];
+    double own = half;
+    if (const std::size_t o = old_of[k]; known && o < old_rows) {
+      V dx = particles.position[k] - pos_at_build_[o];
+      for (int d = 0; d < Dim; ++d)
+        if (periodic_.periodic[d]) {
+          const double period = periodic_.hi[d] - periodic_.lo[d];
+          dx[d] -= period * std::round(dx[d] / period);
+        }
+      const double cap = (half + (rmax - r)) * (1.0 - 1e-12);  // (a margin above the roundoff of the reaches)
+      own = std::max(half, std::min(factor * std::sqrt(norm2(dx)), cap));
+    }
+    reach_[k] = r + own;
+    skin_weight_[k] = (half / own) * (half / own);
+  }
+  // Nodes: `factor` times their displacement since the last build, at most 2 skin.
+  const std::size_t nodes = walls.node_count();
+  node_skin_.resize(nodes);
+  for (std::size_t k = 0; k < nodes; ++k) {
+    const double moved = factor > 0.0 ? walls.node_displacement(static_cast<NodeId>(k)) : 0.0;
+    node_skin_[k] = std::max(half, std::min(factor * moved, 2.0 * settings_.skin));
+  }
+}
+
+template <int Dim>
 void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built) {
   if (force_sum_stale_) (void)stats();  // from the lists it describes
   const std::size_t n = particles.size();
   const double skin = settings_.skin;
+  const double half = 0.5 * skin;
   const double rmax = particles.max_radius();
 
   // The old lists, for the history transfer. Swapped, not moved: the new lists are built in
@@ -358,7 +413,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   // whose particle came from elsewhere (slots exchanged by hand) is looked up by identity.
   const std::size_t old_rows = old_row_id.size();
   std::vector<std::uint32_t> old_of(n, static_cast<std::uint32_t>(old_rows));
-  if (!from_restored && old_rows > 0) {
+  if (old_rows > 0) {  // (restored: the checkpoint's build, for the own skins only)
     std::vector<std::pair<ParticleId, std::uint32_t>> old_by_id;
     for (std::size_t k = 0; k < n; ++k) {
       const ParticleId id = particles.id[k];
@@ -377,13 +432,15 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
-  // Particle pairs within r_i + r_j + skin, owned by the lower slot, rows sorted by partner id
+  if (!grid_built)
+    grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
+  own_skins(particles, walls, old_of, old_rows);
+
+  // Particle pairs within r_i + r_j + s_i + s_j, owned by the lower slot, rows sorted by partner id
   // (so the lists do not depend on the thread count). In cell order a row's partners then lie
   // ahead of it (but through a periodic seam): what a sweep reads of a particle it reads before
   // the particle's own row or in it, and a thread reads the next block's particles, not the
-  // previous one's.
-  if (!grid_built)
-    grid_.build(std::span<const V>(particles.position), 2.0 * rmax + skin, std::max<std::size_t>(8 * n, 64));
+  // previous one's. (Cells of 2 rmax + skin: no reach is longer, see own_skins.)
   const int nt = n >= kParallelMin ? resolve_threads(threads_) : 1;
   auto& found = found_;
   if (found.size() < static_cast<std::size_t>(nt)) found.resize(static_cast<std::size_t>(nt));
@@ -409,7 +466,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     pairs.reserve(n * (Dim == 2 ? 4 : 8) / static_cast<std::size_t>(m) + 16);
     if (t == test_delay_.first) std::this_thread::sleep_for(test_delay_.second);
     // A cell's neighbourhood gathered once for its particles: its own slots, then its runs',
-    // as columns, each position as seen from the cell (the image's shift added). Each particle
+    // as columns, each position as seen from the cell (the image's shift added) and its reach
+    // (radius plus own skin). Each particle
     // is then tested against those after it in one flat loop, its hits noted branch-free.
     const auto order = grid_.cell_order();
     std::array<std::vector<double>, Dim> nx;
@@ -436,7 +494,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
             const std::uint32_t s = order[k];
             const V x = shifted ? particles.position[s] + shift : particles.position[s];
             for (int d = 0; d < Dim; ++d) nx[static_cast<std::size_t>(d)][at] = x[d];
-            nr[at] = particles.radius[s];
+            nr[at] = reach_[s];
             nslot[at] = s;
             ncode[at] = static_cast<std::uint8_t>(code);
           }
@@ -447,7 +505,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
           const std::uint32_t i = nslot[a];
           const V xi = particles.position[i];
           const double ri = nr[a];
-          // The same operations as norm2(x_j - x_i) < (r_i + r_j + skin)^2. (In vectors of 8 with
+          // The same operations as norm2(x_j - x_i) < (reach_i + reach_j)^2. (In vectors of 8 with
           // AVX-512's compress: 3D -5%, 2D +5%; this loop is portable.)
           std::size_t found = 0;
           for (std::size_t k = a + 1; k < total; ++k) {
@@ -456,7 +514,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
               const double dd = nx[static_cast<std::size_t>(d)][k] - xi[d];
               d2 += dd * dd;
             }
-            const double reach = ri + nr[k] + skin;
+            const double reach = ri + nr[k];
             hits[found] = static_cast<std::uint32_t>(k);
             found += d2 < reach * reach ? 1 : 0;
           }
@@ -591,7 +649,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     for (std::size_t k = rows.first; k < rows.last; ++k) one_row(k);
   });
 
-  // Particle-wall candidates within r + skin of an active piece: planes and cylinders split by
+  // Particle-wall candidates within r + s_i + s_p of an active piece: planes and cylinders split by
   // particles, mesh pieces by piece, each thread into its own list (each row is sorted by piece
   // below, so the lists do not depend on the thread count).
   if (near_by_thread_.size() < static_cast<std::size_t>(nt)) near_by_thread_.resize(static_cast<std::size_t>(nt));
@@ -607,13 +665,13 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       if (pc.kind == PieceKind::Plane) {
         const Plane<Dim>& pl = walls.plane_of(p);
         for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
-          if (plane_distance(pl, particles.position[i]).distance < particles.radius[i] + skin) mine.push_back({i, {p}});
+          if (plane_distance(pl, particles.position[i]).distance < reach_[i] + half) mine.push_back({i, {p}});
         continue;
       }
       if (pc.kind == PieceKind::Cylinder) {
         const Cylinder& cyl = walls.cylinder_of(p);
         for (auto i = static_cast<std::uint32_t>(own.first); i < own.last; ++i)
-          if (cylinder_distance(cyl, particles.position[i]).distance < particles.radius[i] + skin)
+          if (cylinder_distance(cyl, particles.position[i]).distance < reach_[i] + half)
             mine.push_back({i, {p}});
         continue;
       }
@@ -624,17 +682,19 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
           lo[d] = std::min(lo[d], walls.node_position(pc.nodes[k])[d]);
           hi[d] = std::max(hi[d], walls.node_position(pc.nodes[k])[d]);
         }
-      const double reach = rmax + skin;
+      double piece_skin = node_skin_[pc.nodes[0]];
+      for (int k = 1; k < Dim; ++k) piece_skin = std::max(piece_skin, node_skin_[pc.nodes[k]]);
+      const double reach = rmax + half + piece_skin;  // (no reach_ is longer than rmax + s_half)
       for (int d = 0; d < Dim; ++d) {
         lo[d] -= reach;
         hi[d] += reach;
       }
-      // A triangle's plane first: a centre farther from it than r + skin (with a margin above
+      // A triangle's plane first: a centre farther from it than r + s_i + s_p (with a margin above
       // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
       FacePlane f;
       face_plane(walls, p, f);
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
-        const double r = particles.radius[i] + skin;
+        const double r = reach_[i] + piece_skin;
         if (f.beyond(f.height(particles.position[i]), r)) return;
         if (const double d2 = closest_on_piece(walls, p, particles.position[i]).distance2; d2 < r * r)
           mine.push_back({i, {p, d2}});

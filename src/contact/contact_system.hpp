@@ -3,8 +3,12 @@
 // the force pass for particle-particle and particle-wall contacts.
 //
 // Lists are rebuilt only when the skin is used up: some particle moved more
-// than half the skin, or particle plus wall motion exceeds it, or the walls
-// changed topology. History is keyed by particle identity (and piece id), so
+// than its own skin, or particle plus wall motion exceeds theirs, or the walls
+// changed topology. Every particle and wall node has a skin of its own, at
+// least half the skin (ContactSettings::own_skin_factor): a pair is listed
+// within r_i + r_j + s_i + s_j, a particle-piece pair within r_i + s_i + s_p
+// (s_p: the largest of the piece's nodes', half the skin for a plane or a
+// cylinder). History is keyed by particle identity (and piece id), so
 // it survives rebuilds and reordering of the particle store; refresh() sorts
 // the store into cell order at each rebuild (near in space, near in memory).
 //
@@ -61,6 +65,13 @@ struct ContactSettings {
   ContactParams particle;             // particle-particle
   std::vector<ContactParams> wall{ContactParams{}};  // particle-wall, indexed by Piece::material
   bool spatial_sort = true;           // refresh(): local slots put in cell order at each rebuild
+  // Skins of their own (0: half the skin for every particle and every wall). At each rebuild, a
+  // particle gets this many times its displacement over the last lists' life as its own skin,
+  // and a wall node the same of its own, each at least half of `skin` (for a particle at most
+  // what the cell size leaves: half the skin plus rmax - r; for a node 2 skin). The few that
+  // move far (a rattler in a corner, a membrane triangle that lost its particles) then no
+  // longer end the lists' life for the many that barely move (ContactSystem, lists).
+  double own_skin_factor = 2.0;
 };
 
 /// What ContactSystem::step spent, on thread 0 when threaded [s].
@@ -169,6 +180,9 @@ class ContactSystem {
 
   /// Stored state for checkpoints: the lists with their history.
   struct Saved {
+    // The last build's identity and position of each slot (the next build's own skins).
+    std::vector<ParticleId> build_id;
+    std::vector<V> build_position;
     std::vector<ParticleId> pair_a, pair_b;
     std::vector<ContactHistory<Dim>> pair_hist;
     std::vector<ParticleId> wall_particle;
@@ -178,6 +192,8 @@ class ContactSystem {
   Saved save(const ParticleStore<Dim>& p) const;
   /// Restores history; the lists are rebuilt on the next update().
   void restore(Saved s) {
+    row_id_ = std::move(s.build_id);
+    pos_at_build_ = std::move(s.build_position);
     restored_ = std::move(s);
     has_restored_ = true;
     stale_ = true;
@@ -265,10 +281,15 @@ class ContactSystem {
   void refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& walls);
   /// The lists cannot be used whatever the displacements: stale, the walls' topology changed, slots added.
   bool lists_invalid(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const;
-  /// The largest squared displacement and radius growth since the build over `items`, into d2 and grown.
+  /// The largest squared displacement since the build, over the own skin and times half the
+  /// skin (skin_weight_), and the largest radius growth, over `items`, into d2 and grown.
   void skin_extent(const ParticleStore<Dim>& particles, SlotRange items, double& d2, double& grown) const;
-  /// Whether those (over all slots) use up the skin, with the walls' motion.
+  /// Whether those (over all slots) use up the skins, with the walls' motion.
   bool skin_used_up(double d2max, double grown, const Walls<Dim>& walls) const;
+  /// The own skins of the next lists (reach_, skin_weight_, node_skin_), from the motion
+  /// since the last build; old_of: each slot's row then (or old_rows).
+  void own_skins(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const std::vector<std::uint32_t>& old_of,
+                 std::size_t old_rows);
   struct PassTimes {
     double checking = 0.0, moving = 0.0;  // thread 0's [s]
     bool checked_stale = false;           // the check found the skin used up: nothing else done
@@ -342,6 +363,13 @@ class ContactSystem {
 
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;
+  // Own skins (ContactSettings::own_skin_factor), set at each build. A particle that has moved
+  // d has used up d s_half / s_i of half the skin, so the check takes the largest of
+  // |x - x_build|^2 (s_half / s_i)^2: one multiplication more per particle, and the rule of
+  // one skin for all (skin_used_up) then holds for the pairs as it stands.
+  std::vector<double> reach_;        // radius plus own skin, per slot (the build's)
+  std::vector<double> skin_weight_;  // (s_half / s_i)^2, per slot
+  std::vector<double> node_skin_;    // per node id: its own skin [m]
   std::vector<ParticleId> row_id_;          // identity of each row (slot) at the last build
   std::vector<std::uint32_t> moved_from_;   // refresh(): old slot of each slot, empty: unmoved
   std::uint64_t walls_version_ = ~std::uint64_t{0};

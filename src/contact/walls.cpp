@@ -72,6 +72,7 @@ void Walls<Dim>::advance(double dt) {
     for (const auto& c : cylinders_) m2 = std::max(m2, c.radial_velocity * c.radial_velocity);
     for (const auto& v : node_vel_) m2 = std::max(m2, norm2(v));
     max_motion_ += std::sqrt(m2) * dt;
+    rigid_motion_ = max_motion_;
     node_disp_.clear();
     piece_motion_fresh_ = false;
     return;
@@ -85,13 +86,15 @@ void Walls<Dim>::advance(double dt) {
     dn = std::max(dn, node_disp_[n]);
   }
   // (the square root of the largest square is the largest root: max_motion_ as before)
-  max_motion_ = std::max({max_motion_, std::sqrt(d2), dr, dn});
+  rigid_motion_ = std::max({rigid_motion_, std::sqrt(d2), dr});
+  max_motion_ = std::max({max_motion_, rigid_motion_, dn});
   piece_motion_fresh_ = false;
 }
 
 template <int Dim>
 void Walls<Dim>::reset_motion() {
   max_motion_ = 0.0;
+  rigid_motion_ = 0.0;
   plane_ref_.resize(planes_.size());
   for (std::size_t k = 0; k < planes_.size(); ++k) plane_ref_[k] = planes_[k].point;
   cylinder_ref_.resize(cylinders_.size());

@@ -133,6 +133,18 @@ class Walls {
     return piece_motion_fresh_ ? std::span<const double>(piece_motion_) : std::span<const double>{};
   }
   void refresh_piece_motion();
+  /// The part of max_motion() that is the planes' and cylinders' (nodes apart).
+  double rigid_motion() const { return rigid_motion_; }
+  /// Each node's displacement since the last reset_motion(), by id (kept by advance() and
+  /// set_node_position()); empty when not known (nodes added since the reset).
+  std::span<const double> node_displacements() const {
+    return node_disp_.size() == node_pos_.size() ? std::span<const double>(node_disp_) : std::span<const double>{};
+  }
+  /// Node n's displacement since the last reset_motion(), from the positions then (0 for a
+  /// node added since): the same value as node_displacements()[n] where that is kept.
+  double node_displacement(NodeId n) const {
+    return n < node_ref_.size() ? std::sqrt(norm2(node_pos_[n] - node_ref_[n])) : 0.0;
+  }
   void reset_motion();
   /// Marks the contact lists stale: topology or a position changed by hand.
   void touch() {
@@ -162,6 +174,7 @@ class Walls {
   std::vector<V> node_pos_;
   std::vector<V> node_vel_;
   double max_motion_ = 0.0;
+  double rigid_motion_ = 0.0;  // (not checkpointed: the lists are rebuilt, and the motion reset, first thing on resume)
   std::uint64_t version_ = 0;
   // Where the planes' points, the cylinders' radii and the nodes were at the last reset_motion().
   std::vector<V> plane_ref_;

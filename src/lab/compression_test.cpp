@@ -251,6 +251,7 @@ class Runner {
     platens_->hold();
     set_friction(spec_.prep_friction, spec_.prep_friction);
     sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
     sim_.set_requested_dt(0.0);  // automatic while the particles are small and light
     sim_.initialize();
     // Radius expansion: a geometric growth to the target radii, then relaxation.
@@ -291,6 +292,7 @@ class Runner {
     pl.plane_of(platen_ids_.top).point[Dim - 1] = top;
     pl.touch();
     sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
     sim_.initialize();
     log(fmt::format("specimen: {} particles from {}", cloud.size(), spec_.specimen_in.string()));
   }
@@ -543,6 +545,7 @@ class Runner {
     a.pod(cs.particle), a.vec(cs.wall), a.pod(cs.skin);
     using Saved = typename ContactSystem<Dim>::Saved;
     Saved h = a.loading() ? Saved{} : sim_.contacts().save(p);
+    a.vec(h.build_id), a.vec(h.build_position);
     a.vec(h.pair_a), a.vec(h.pair_b), a.vec(h.pair_hist), a.vec(h.wall_particle), a.vec(h.wall_piece),
         a.vec(h.wall_hist);
     if (a.loading()) sim_.contacts().restore(std::move(h));

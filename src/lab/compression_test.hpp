@@ -48,6 +48,7 @@ struct CompressionSpec {
   double dt = 0.0;                     // 0: automatic
   double dt_safety = 0.5;
   double skin_fraction = 0.5;          // Verlet skin / rmin
+  double own_skin_factor = 2.0;        // ContactSettings::own_skin_factor (0: one skin for all)
   // stress control
   double sigma3 = 2e5;                 // [Pa]
   double relaxation = 0.5;             // alpha_r

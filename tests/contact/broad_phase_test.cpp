@@ -3,6 +3,7 @@
 
 #include <random>
 
+#include "contact/geometry.hpp"
 #include "engine/simulation.hpp"
 
 namespace flexdem {
@@ -64,6 +65,89 @@ TEST(BroadPhase, RebuildsOnlyWhenTheSkinIsUsedUp) {
   EXPECT_EQ(sim.contacts().stats().rebuilds, 1u);
   sim.run(3);
   EXPECT_EQ(sim.contacts().stats().rebuilds, 2u);
+}
+
+// Own skins: a particle that moved half the skin over the lists' life gets twice that as its own
+// skin at the rebuild (room left by its radius below rmax), so the next lists last twice as long
+// (fails with one skin for all: a rebuild every 1000 steps).
+TEST(BroadPhase, AParticleThatMovedFarGetsASkinOfItsOwn) {
+  for (const double factor : {0.0, 2.0}) {
+    SimulationSettings<3> s;
+    s.contact.skin = 0.02;
+    s.contact.own_skin_factor = factor;
+    s.motion.local_damping = 0.0;
+    s.dt = 1e-5;
+    Simulation<3> sim(s);
+    sim.particles().add(0, Vec3{{0, 0, 0}}, 0.05, 2650.0);  // rmax - r = 0.05 of room
+    sim.particles().add(1, Vec3{{1, 0, 0}}, 0.1, 2650.0);
+    sim.particles().velocity[0][0] = 1.0;  // 1e-5 m per step: half the skin in 1000 steps
+    sim.initialize();
+    sim.run(1002);
+    ASSERT_EQ(sim.contacts().stats().rebuilds, 2u) << factor;  // the first, and at half the skin
+    sim.run(1010);
+    EXPECT_EQ(sim.contacts().stats().rebuilds, factor > 0.0 ? 2u : 3u) << factor;
+    sim.run(1010);
+    EXPECT_EQ(sim.contacts().stats().rebuilds, factor > 0.0 ? 3u : 4u) << factor;  // own skin 0.02 used up
+  }
+}
+
+// With own skins, no touching pair and no touching wall contact is ever missing from the lists:
+// every step's touching counts are those brute force finds. In 2D, small fast particles bounce
+// through a lattice of fixed large ones (the small ones' own skins grow to their cap), and
+// segments whose nodes move up at different speeds (own node skins) run into the lattice. The
+// lists live longer than with one skin for all. (Fails with a reach that leaves out the own
+// skin, or a wall check that credits the nodes more skin than their lists have.)
+TEST(BroadPhase, OwnSkinsMissNoContact) {
+  std::size_t rebuilds[2] = {0, 0};
+  for (const int own : {0, 1}) {
+    SimulationSettings<2> s;
+    s.motion.local_damping = 0.0;
+    s.contact.own_skin_factor = own ? 2.0 : 0.0;
+    Simulation<2> sim(s);
+    auto& p = sim.particles();
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> angle(0.0, 2.0 * 3.141592653589793);
+    for (int a = 0; a < 10; ++a)
+      for (int b = 0; b < 10; ++b) {
+        const std::size_t big = p.add(p.size(), Vec2{{0.06 * a, 0.06 * b}}, 0.02, 2650.0);
+        p.fixed[big] = 1;
+        if (a == 9 || b == 9) continue;
+        const std::size_t small = p.add(p.size(), Vec2{{0.06 * a + 0.03, 0.06 * b + 0.03}}, 0.01, 2650.0);
+        const double t = angle(rng);
+        p.velocity[small] = Vec2{{2.0 * std::cos(t), 2.0 * std::sin(t)}};
+      }
+    Walls<2>& w = sim.walls();
+    for (int k = 0; k < 4; ++k) {  // separate segments below the lattice, their ends moving up at 2 to 16 m/s
+      const NodeId a = w.add_node(Vec2{{0.14 * k, -0.06}}), b = w.add_node(Vec2{{0.14 * k + 0.1, -0.06}});
+      w.add_piece({a, b});
+      w.node_velocity(a)[1] = 4.0 * (k + 1);
+      w.node_velocity(b)[1] = 2.0 * (k + 1);
+    }
+    sim.initialize();
+    std::size_t pair_touches = 0, wall_touches = 0;
+    for (int step = 0; step < 3000; ++step) {
+      std::size_t pairs = 0, walls = 0;  // brute force, before the step's pass
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        for (std::size_t j = i + 1; j < p.size(); ++j)
+          pairs += norm(p.position[i] - p.position[j]) < p.radius[i] + p.radius[j] ? 1 : 0;
+        for (PieceId q = 0; q < w.piece_count(); ++q) {
+          const Piece<2>& pc = w.piece(q);
+          const double d2 = closest_on_segment<2>(p.position[i], w.node_position(pc.nodes[0]),
+                                                  w.node_position(pc.nodes[1]), pc.nodes[0], pc.nodes[1]).distance2;
+          walls += d2 < p.radius[i] * p.radius[i] ? 1 : 0;
+        }
+      }
+      sim.step();
+      ASSERT_EQ(sim.contacts().stats().particle_contacts, pairs) << "step " << step;
+      ASSERT_EQ(sim.contacts().stats().wall_contacts, walls) << "step " << step;
+      pair_touches += pairs;
+      wall_touches += walls;
+    }
+    EXPECT_GT(pair_touches, 1000u);
+    EXPECT_GT(wall_touches, 1000u);
+    rebuilds[own] = sim.contacts().stats().rebuilds;
+  }
+  EXPECT_LT(rebuilds[1], rebuilds[0]);
 }
 
 TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
