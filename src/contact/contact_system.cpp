@@ -843,12 +843,16 @@ template <int Dim>
 void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
   if constexpr (Dim == 3) {
     // The active triangles, simd::kWidth at a time (the rest one by one); other pieces invalid.
-    face_.resize(walls.piece_count());
-    face_pieces_.clear();
-    for (PieceId p = 0; p < walls.piece_count(); ++p) {
-      const Piece<Dim>& pc = walls.piece(p);
-      if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
-      else face_[p].invalidate();
+    // Which pieces those are changes only with the walls' version.
+    if (face_.size() != walls.piece_count() || face_version_ != walls.version()) {
+      face_.resize(walls.piece_count());
+      face_pieces_.clear();
+      for (PieceId p = 0; p < walls.piece_count(); ++p) {
+        const Piece<Dim>& pc = walls.piece(p);
+        if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
+        else face_[p].invalidate();
+      }
+      face_version_ = walls.version();
     }
     constexpr int L = simd::kWidth;
     std::size_t k = 0;

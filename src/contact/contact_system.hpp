@@ -438,6 +438,7 @@ class ContactSystem {
   };
   std::vector<FacePlane> face_;
   std::vector<PieceId> face_pieces_;  // face_planes(): the active triangles
+  std::uint64_t face_version_ = ~std::uint64_t{0};  // the walls' version face_pieces_ was found for
   static void face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f);
   template <class T>
   static void face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out);
