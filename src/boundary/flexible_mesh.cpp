@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 #include <fmt/format.h>
 
@@ -311,64 +312,81 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = (weights[t] * tri_vel_[t]) * tri_n_[t];
   else
     for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
-  for (int k = bottom_; k <= top_; ++k) {
-    const bool vertex = k == bottom_ || k == top_;
-    for (int j = 0; j < np_; ++j) {
-      const std::size_t i = local_node(k, j);
-      const NodeNeighbours& nb = neighbours_[i];
-      double weight_sum = 0.0, deepest = 0.0;
-      Vec3 v{}, normal{};
-      if (!weights) weight_sum = nb.tri_count;  // (a sum of ones, exact)
-      for (int q = 0; q < nb.tri_count; ++q) {
-        const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-        if (weights) weight_sum += weights[t];
-        v += tri_push_[t];
-        if (need_normal) normal += tri_area_[t] * tri_n_[t];
-        if (guard) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
-      }
-      if (weight_sum > 0.0) {
-        v *= 1.0 / weight_sum;
-      } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
-        v = Vec3{};
+  // The node loop for each choice of weights, normals and guard (their tests out of the loop
+  // over a node's triangles: the compiler did not take them out).
+  auto node_pass = [&](auto weighted, auto normals, auto guarded) {
+    using Weighted = decltype(weighted);
+    using Normals = decltype(normals);
+    using Guarded = decltype(guarded);
+    for (int k = bottom_; k <= top_; ++k) {
+      const bool vertex = k == bottom_ || k == top_;
+      for (int j = 0; j < np_; ++j) {
+        const std::size_t i = local_node(k, j);
+        const NodeNeighbours& nb = neighbours_[i];
+        double weight_sum = 0.0, deepest = 0.0;
+        Vec3 v{}, normal{};
+        if constexpr (!Weighted::value) weight_sum = nb.tri_count;  // (a sum of ones, exact)
         for (int q = 0; q < nb.tri_count; ++q) {
           const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-          v += tri_vel_[t] * tri_n_[t];
+          if constexpr (Weighted::value) weight_sum += weights[t];
+          v += tri_push_[t];
+          if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
+          if constexpr (Guarded::value) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
         }
-        v *= 1.0 / nb.tri_count;
-      }
-      if (vertex) {
-        v[2] = 0.0;
-        normal[2] = 0.0;
-      }
-      if (spec_.radial_nodes) {  // along the node's own horizontal radius: theta and z stay
-        normal = node_inv_radius_[i] * horizontal(walls.node_position(nodes_[i]));
-        if (spec_.project_normal) v = dot(v, normal) * normal;  // (a unit normal, or zero)
-      } else if (spec_.project_normal) {
-        const double l2 = dot(normal, normal);
-        v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
-      }
-      if (stiff_w && servo.clamp) {
-        if (const double s2 = dot(v, v); s2 > v_max * v_max) {  // (a root only when clamped)
-          v *= v_max / std::sqrt(s2);
-          clamped = true;
+        if (weight_sum > 0.0) {
+          v *= 1.0 / weight_sum;
+        } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
+          v = Vec3{};
+          for (int q = 0; q < nb.tri_count; ++q) {
+            const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
+            v += tri_vel_[t] * tri_n_[t];
+          }
+          v *= 1.0 / nb.tri_count;
         }
-      }
-      const bool held = guard && deepest > spec_.overlap_guard;
-      if (held && dot(v, normal) < 0.0) {
-        v = Vec3{};  // would push its deepest particle further in
-        ++guarded_steps;
-      }
-      if (limit && (spec_.node_offset > 0.0 || vertex)) {
-        Vec3 bounded = v;  // (a copy: v itself stays out of memory)
-        if (limit_node_offset(walls, k, i, bounded, !held, v_max, ctx.dt)) {
-          v = bounded;
-          ++offset_limited_steps;
+        if (vertex) {
+          v[2] = 0.0;
+          normal[2] = 0.0;
         }
+        if (spec_.radial_nodes) {  // along the node's own horizontal radius: theta and z stay
+          normal = node_inv_radius_[i] * horizontal(walls.node_position(nodes_[i]));
+          if (spec_.project_normal) v = dot(v, normal) * normal;  // (a unit normal, or zero)
+        } else if (spec_.project_normal) {
+          const double l2 = dot(normal, normal);
+          v = l2 > 0.0 ? (dot(v, normal) / l2) * normal : Vec3{};
+        }
+        if (stiff_w && servo.clamp) {
+          if (const double s2 = dot(v, v); s2 > v_max * v_max) {  // (a root only when clamped)
+            v *= v_max / std::sqrt(s2);
+            clamped = true;
+          }
+        }
+        const bool held = Guarded::value && deepest > spec_.overlap_guard;
+        if (held && dot(v, normal) < 0.0) {
+          v = Vec3{};  // would push its deepest particle further in
+          ++guarded_steps;
+        }
+        if (limit && (spec_.node_offset > 0.0 || vertex)) {
+          Vec3 bounded = v;  // (a copy: v itself stays out of memory)
+          if (limit_node_offset(walls, k, i, bounded, !held, v_max, ctx.dt)) {
+            v = bounded;
+            ++offset_limited_steps;
+          }
+        }
+        if (vertex) v[2] = k == bottom_ ? vb : vt;
+        walls.node_velocity(nodes_[i]) = v;
       }
-      if (vertex) v[2] = k == bottom_ ? vb : vt;
-      walls.node_velocity(nodes_[i]) = v;
     }
-  }
+  };
+  auto with_guard = [&](auto w, auto nn) {
+    if (guard) node_pass(w, nn, std::true_type{});
+    else node_pass(w, nn, std::false_type{});
+  };
+  auto with_normals = [&](auto w) {
+    if (need_normal) with_guard(w, std::true_type{});
+    else with_guard(w, std::false_type{});
+  };
+  if (weights) with_normals(std::true_type{});
+  else with_normals(std::false_type{});
   if (clamped) ++clamped_steps;
 }
 
