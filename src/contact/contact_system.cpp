@@ -87,11 +87,17 @@ const ContactStats& ContactSystem<Dim>::stats() const {
   if (force_sum_stale_) {
     // |F| = |F_s - F_n n| = sqrt(F_n^2 + |F_s|^2): the stored shear force lies in the contact
     // plane. In list order, whatever the thread count.
+    // The lists of the last pass: the current ones, or those a rebuild since has put aside.
+    const bool before = force_sum_of_previous_;
+    const auto& pair_fn = before ? previous_.pair_fn : pair_fn_;
+    const auto& pair_shear = before ? previous_.pair_shear : pair_shear_;
+    const auto& wall_fn = before ? previous_.wall_fn : wall_fn_;
+    const auto& wall_hist = before ? previous_.wall_hist : wall_hist_;
     double sum = 0.0;
-    for (std::size_t e = 0; e < pair_fn_.size(); ++e)
-      if (pair_fn_[e] > 0.0) sum += std::sqrt(pair_fn_[e] * pair_fn_[e] + norm2(pair_shear_[e]));
-    for (std::size_t e = 0; e < wall_fn_.size(); ++e)
-      if (wall_fn_[e] > 0.0) sum += std::sqrt(wall_fn_[e] * wall_fn_[e] + norm2(wall_hist_[e].shear_force));
+    for (std::size_t e = 0; e < pair_fn.size(); ++e)
+      if (pair_fn[e] > 0.0) sum += std::sqrt(pair_fn[e] * pair_fn[e] + norm2(pair_shear[e]));
+    for (std::size_t e = 0; e < wall_fn.size(); ++e)
+      if (wall_fn[e] > 0.0) sum += std::sqrt(wall_fn[e] * wall_fn[e] + norm2(wall_hist[e].shear_force));
     stats_.contact_force_sum = sum;
     force_sum_stale_ = false;
   }
@@ -354,7 +360,12 @@ void ContactSystem<Dim>::own_skins(const ParticleStore<Dim>& particles, const Wa
 
 template <int Dim>
 void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>& walls, bool grid_built) {
-  if (force_sum_stale_) (void)stats();  // from the lists it describes
+  // The sum of the last pass is found on first use, from its lists: once this rebuild has put
+  // them aside (previous_), those; unless they are the ones it reuses (a second rebuild
+  // without a pass between), then now. (Found at every rebuild, it cost a pass over the pairs
+  // each time: 0.9 ms of WSA's 8 ms rebuilds on the 3D preset.)
+  if (force_sum_stale_ && force_sum_of_previous_) (void)stats();
+  force_sum_of_previous_ = true;
   const std::size_t n = particles.size();
   const double skin = settings_.skin;
   const double half = 0.5 * skin;
@@ -914,6 +925,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   stats_.pair_seconds = pair_seconds;
   stats_.wall_row_seconds = wall_row_seconds;
   force_sum_stale_ = true;
+  force_sum_of_previous_ = false;
   walls.clear_loads();
   walls.refresh_piece_motion();  // the certificate of the mesh entries (wall_rows)
 

@@ -318,6 +318,7 @@ class ContactSystem {
   ContactSettings settings_;
   mutable ContactStats stats_;
   mutable bool force_sum_stale_ = false;
+  bool force_sum_of_previous_ = false;  // the stale sum is of previous_'s lists (see rebuild())
   CellGrid<Dim> grid_;
   bool stale_ = true;
   int threads_ = 0;
