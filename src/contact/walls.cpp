@@ -82,7 +82,7 @@ void Walls<Dim>::advance(double dt) {
   for (std::size_t k = 0; k < cylinders_.size(); ++k) dr = std::max(dr, std::abs(cylinders_[k].radius - cylinder_ref_[k]));
   node_disp_.resize(node_pos_.size());
   for (std::size_t n = 0; n < node_pos_.size(); ++n) {
-    node_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_ref_[n]));
+    node_disp_[n] = node_displacement(static_cast<NodeId>(n));
     dn = std::max(dn, node_disp_[n]);
   }
   // (the square root of the largest square is the largest root: max_motion_ as before)

@@ -250,8 +250,7 @@ class Runner {
     rigid_->set_servo(false);
     platens_->hold();
     set_friction(spec_.prep_friction, spec_.prep_friction);
-    sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
-    sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
+    set_skins();
     sim_.set_requested_dt(0.0);  // automatic while the particles are small and light
     sim_.initialize();
     // Radius expansion: a geometric growth to the target radii, then relaxation.
@@ -273,6 +272,12 @@ class Runner {
                     rmin_, d50_, porosity(), sim_.dt()));
   }
 
+  /// The contact lists' skins from the spec (rmin_ known).
+  void set_skins() {
+    sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
+    sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
+  }
+
   void load_specimen() {
     stage_ = "prepare";
     const auto rows = read_packing<Dim>(spec_.specimen_in);
@@ -291,8 +296,7 @@ class Runner {
     pl.plane_of(platen_ids_.bottom).point[Dim - 1] = bottom;
     pl.plane_of(platen_ids_.top).point[Dim - 1] = top;
     pl.touch();
-    sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
-    sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
+    set_skins();
     sim_.initialize();
     log(fmt::format("specimen: {} particles from {}", cloud.size(), spec_.specimen_in.string()));
   }
