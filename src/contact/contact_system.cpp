@@ -52,33 +52,32 @@ typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<
   Saved s;
   s.build_id = row_id_;
   s.build_position = pos_at_build_;
-  for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
-    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      const ContactHistory<Dim> h = pair_history(e);
-      if (is_zero(h)) continue;
-      s.pair_a.push_back(p.id[i]);
-      s.pair_b.push_back(p.id[pair_j_[e]]);
-      s.pair_hist.push_back(h);
-    }
-  for (std::size_t i = 0; i + 1 < wall_start_.size(); ++i)
-    for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e) {
-      if (is_zero(wall_hist_[e])) continue;
-      s.wall_particle.push_back(p.id[i]);
-      s.wall_piece.push_back(wall_piece_[e]);
-      s.wall_hist.push_back(wall_hist_[e]);
-    }
+  for (std::size_t e = 0; e < pair_j_.size(); ++e) {  // (the rows, then the patches' pairs)
+    const ContactHistory<Dim> h = pair_history(e);
+    if (is_zero(h)) continue;
+    s.pair_a.push_back(p.id[pair_i_[e]]);
+    s.pair_b.push_back(p.id[pair_j_[e]]);
+    s.pair_hist.push_back(h);
+  }
+  for (const auto* rows : {&wall_rows_, &patched_rows_})
+    for (const WallRow& row : *rows)
+      for (std::uint32_t e = row.first; e < row.last; ++e) {
+        if (is_zero(wall_hist_[e])) continue;
+        s.wall_particle.push_back(p.id[row.slot]);
+        s.wall_piece.push_back(wall_piece_[e]);
+        s.wall_hist.push_back(wall_hist_[e]);
+      }
   return s;
 }
 
 template <int Dim>
 std::optional<ContactHistory<Dim>> ContactSystem<Dim>::find_history(const ParticleStore<Dim>& p, ParticleId a,
                                                                     ParticleId b) const {
-  for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
-    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      const ParticleId x = p.id[i], y = p.id[pair_j_[e]];
-      if (x == a && y == b) return pair_history(e);
-      if (x == b && y == a) return reversed(pair_history(e));
-    }
+  for (std::size_t e = 0; e < pair_j_.size(); ++e) {
+    const ParticleId x = p.id[pair_i_[e]], y = p.id[pair_j_[e]];
+    if (x == a && y == b) return pair_history(e);
+    if (x == b && y == a) return reversed(pair_history(e));
+  }
   return std::nullopt;
 }
 
@@ -108,19 +107,19 @@ template <int Dim>
 std::array<double, Dim * Dim> ContactSystem<Dim>::particle_virial(const ParticleStore<Dim>& p) const {
   std::array<double, Dim * Dim> w{};
   if (pair_start_.size() != p.size() + 1) return w;
-  for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
-    for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e) {
-      if (pair_fn_[e] == 0.0) continue;  // not touching
-      V xj = p.position[pair_j_[e]];
-      if (!pair_img_.empty()) xj += image_shift_[pair_img_[e]];
-      const V d = xj - p.position[i];  // from i to j
-      const double dist = norm(d);
-      if (dist == 0.0) continue;
-      // The force on i: the stored shear force (in the contact plane) minus the normal force along n.
-      const V f = pair_shear_[e] - (pair_fn_[e] / dist) * d;
-      for (int a = 0; a < Dim; ++a)
-        for (int b = 0; b < Dim; ++b) w[static_cast<std::size_t>(a * Dim + b)] -= f[a] * d[b];
-    }
+  for (std::size_t e = 0; e < pair_j_.size(); ++e) {  // (the rows in order, then the patches' pairs)
+    if (pair_fn_[e] == 0.0) continue;  // not touching
+    const std::uint32_t i = pair_i_[e];
+    V xj = p.position[pair_j_[e]];
+    if (!pair_img_.empty()) xj += image_shift_[pair_img_[e]];
+    const V d = xj - p.position[i];  // from i to j
+    const double dist = norm(d);
+    if (dist == 0.0) continue;
+    // The force on i: the stored shear force (in the contact plane) minus the normal force along n.
+    const V f = pair_shear_[e] - (pair_fn_[e] / dist) * d;
+    for (int a = 0; a < Dim; ++a)
+      for (int b = 0; b < Dim; ++b) w[static_cast<std::size_t>(a * Dim + b)] -= f[a] * d[b];
+  }
   return w;
 }
 
@@ -203,8 +202,16 @@ bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>&
 }
 
 template <int Dim>
+bool ContactSystem<Dim>::needs_full_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
+  if (!needs_rebuild(particles, walls)) return false;
+  std::vector<std::uint32_t> slots;
+  return !plan_patch(particles, walls, slots);
+}
+
+template <int Dim>
 bool ContactSystem<Dim>::refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   if (!needs_rebuild(particles, walls)) return false;
+  if (try_patch(particles, walls)) return false;
   refresh_now(particles, walls);
   return true;
 }
@@ -226,8 +233,8 @@ StepWork ContactSystem<Dim>::step(ParticleStore<Dim>& particles, Walls<Dim>& wal
   const PassTimes t = force_pass(particles, walls, ctx, true, &motion, true);
   w.detect = t.checking;
   w.moving = t.moving;
-  if (t.checked_stale) {  // the skin is used up: rebuild, then the pass (the check done)
-    refresh_now(particles, walls);
+  if (t.checked_stale) {  // the skin is used up: patch or rebuild, then the pass (the check done)
+    if (!try_patch(particles, walls)) refresh_now(particles, walls);
     w.detect += stats_.rebuild_seconds - rebuilt0;
     w.moving = force_pass(particles, walls, ctx, true, &motion).moving;
   }
@@ -257,6 +264,193 @@ void ContactSystem<Dim>::refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& 
   if (sorted) sort_slots(particles);
   rebuild(particles, walls, sorted);
   stats_.rebuild_seconds += seconds_since(t0);
+}
+
+template <int Dim>
+bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls,
+                                    std::vector<std::uint32_t>& slots) const {
+  // A patch keeps the lists of everyone else: it pays while the particles past kPatchFrom of
+  // their skins are few (those the lists' end waits for are then only the others, at most
+  // kPatchFrom of theirs), the walls' term holds for the others' displacements, and the
+  // patches since the build stay a small share (their pairs and rows run on one thread).
+  slots.clear();
+  if (!settings_.patch_lists || periodic_.any() || lists_invalid(particles, walls)) return false;
+  const std::size_t n = particles.size();
+  const std::size_t at_once = std::max<std::size_t>(4, n / 1000), in_all = std::max<std::size_t>(8, n / 200);
+  if (patched_slots_.size() >= in_all || pair_j_.size() - extra_begin_ > pair_start_[n] / 50) return false;
+  const double half = 0.5 * settings_.skin;
+  const double from2 = kPatchFrom * kPatchFrom * half * half;  // (skin_extent's measure)
+  double rest = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (particles.radius[i] != radius_at_build_[i]) return false;  // grown: a rebuild
+    const double d2 = norm2(particles.position[i] - pos_at_build_[i]) * skin_weight_[i];
+    if (d2 > from2) {
+      if (slots.size() == at_once) return false;
+      slots.push_back(static_cast<std::uint32_t>(i));
+    } else {
+      rest = std::max(rest, d2);
+    }
+  }
+  if (slots.empty() || patched_slots_.size() + slots.size() > in_all) return false;
+  return !skin_used_up(rest, 0.0, walls);
+}
+
+template <int Dim>
+void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls,
+                               const std::vector<std::uint32_t>& slots) {
+  const std::size_t n = particles.size();
+  const double half = 0.5 * settings_.skin, rmax = particles.max_radius();
+  const double factor = settings_.own_skin_factor;
+  if (patched_.size() != n) patched_.assign(n, 0);
+  if (patched_row_of_.size() != n) patched_row_of_.assign(n, -1);
+  // (1) Each one's anchor is where it is now, its own skin as a rebuild would give it (from
+  // its displacement since the last anchor): the check measures it from there on.
+  for (const std::uint32_t i : slots) {
+    const double r = particles.radius[i];
+    double own = half;
+    if (factor > 0.0) {
+      const double cap = (half + (rmax - r)) * (1.0 - 1e-12);  // (as own_skins)
+      own = std::max(half, std::min(factor * std::sqrt(norm2(particles.position[i] - pos_at_build_[i])), cap));
+    }
+    reach_[i] = r + own;
+    skin_weight_[i] = (half / own) * (half / own);
+    pos_at_build_[i] = particles.position[i];
+    if (!patched_[i]) {
+      patched_[i] = 1;
+      patched_slots_.push_back(i);
+    }
+  }
+  // (2) Pairs within r_i + s_i + r_j + s_j of the others' anchors (the rule of a build: a pair
+  // listed neither way keeps its gap while each stays within its own skin of its anchor). The
+  // grid holds the anchors of the build; those patched since are looked at apart.
+  auto listed = [&](std::uint32_t a, std::uint32_t b) {  // slots a < b
+    const auto row_first = pair_jid_.begin() + pair_start_[a], row_last = pair_jid_.begin() + pair_start_[a + 1];
+    if (std::binary_search(row_first, row_last, particles.id[b])) return true;  // (rows by partner id)
+    const PairIds key{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
+    const auto it = std::lower_bound(extra_index_.begin(), extra_index_.end(), key,
+                                     [](const auto& x, const PairIds& k) { return x.first < k; });
+    return it != extra_index_.end() && it->first == key;
+  };
+  auto consider = [&](std::uint32_t i, std::uint32_t j) {
+    if (j == i) return;
+    const double reach = reach_[i] + reach_[j];
+    if (!(norm2(pos_at_build_[j] - pos_at_build_[i]) < reach * reach)) return;
+    const std::uint32_t a = std::min(i, j), b = std::max(i, j);
+    if (listed(a, b)) return;
+    const auto e = static_cast<std::uint32_t>(pair_j_.size());
+    pair_i_.push_back(a);
+    pair_j_.push_back(b);
+    pair_jid_.push_back(particles.id[b]);
+    pair_shear_.push_back(V{});
+    pair_roll_.push_back(R{});
+    pair_fn_.push_back(0.0);
+    const PairIds key{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
+    extra_index_.insert(std::lower_bound(extra_index_.begin(), extra_index_.end(), key,
+                                         [](const auto& x, const PairIds& k) { return x.first < k; }),
+                        {key, e});
+  };
+  const double wide = rmax + half;  // no reach_ is longer
+  for (const std::uint32_t i : slots) {
+    const V x = pos_at_build_[i];
+    V lo = x, hi = x;
+    for (int d = 0; d < Dim; ++d) {
+      lo[d] -= reach_[i] + wide;
+      hi[d] += reach_[i] + wide;
+    }
+    grid_.for_each_in_box(lo, hi, [&](std::uint32_t j) {
+      if (!patched_[j]) consider(i, j);
+    });
+    for (const std::uint32_t j : patched_slots_) consider(i, j);
+  }
+  // (3) Wall rows: every active piece within r_i + s_i + s_p of the centre now, with the
+  // piece's motion since the build added (the rule of a build, for the piece where it was
+  // then). Histories come from the particle's row, which is emptied.
+  const double rigid = walls.rigid_motion();
+  std::vector<PieceId> near;
+  for (const std::uint32_t i : slots) {
+    const V x = particles.position[i];
+    near.clear();
+    for (PieceId p = 0; p < walls.piece_count(); ++p) {
+      const Piece<Dim>& pc = walls.piece(p);
+      if (!pc.active) continue;
+      if (pc.kind == PieceKind::Plane) {
+        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        continue;
+      }
+      if (pc.kind == PieceKind::Cylinder) {
+        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        continue;
+      }
+      double piece_skin = 0.0, moved = 0.0;
+      V plo = walls.node_position(pc.nodes[0]), phi = plo;
+      for (int k = 0; k < Dim; ++k) {
+        piece_skin = std::max(piece_skin, node_skin_[pc.nodes[k]]);
+        moved = std::max(moved, walls.node_displacement(pc.nodes[k]));
+        for (int d = 0; d < Dim; ++d) {
+          plo[d] = std::min(plo[d], walls.node_position(pc.nodes[k])[d]);
+          phi[d] = std::max(phi[d], walls.node_position(pc.nodes[k])[d]);
+        }
+      }
+      const double reach = reach_[i] + piece_skin + moved;
+      bool apart = false;
+      for (int d = 0; d < Dim; ++d) apart = apart || x[d] < plo[d] - reach || x[d] > phi[d] + reach;
+      if (apart) continue;
+      if (closest_on_piece(walls, p, x).distance2 < reach * reach) near.push_back(p);
+    }
+    // The particle's row: of its last patch, or of the build.
+    WallRow* old = nullptr;
+    if (patched_row_of_[i] >= 0) {
+      old = &patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
+    } else {
+      const auto it = std::lower_bound(wall_rows_.begin(), wall_rows_.end(), i,
+                                       [](const WallRow& r, std::uint32_t slot) { return r.slot < slot; });
+      if (it != wall_rows_.end() && it->slot == i) old = &*it;
+    }
+    const auto first = static_cast<std::uint32_t>(wall_piece_.size());
+    bool meshed = false;
+    std::uint32_t q = old ? old->first : 0;
+    const std::uint32_t q_end = old ? old->last : 0;
+    for (const PieceId p : near) {  // (ascending pieces, as the old row's)
+      wall_piece_.push_back(p);
+      wall_hist_.push_back(ContactHistory<Dim>{});
+      wall_fn_.push_back(0.0);
+      wall_point_.push_back(V{});
+      wall_gap_.push_back(-std::numeric_limits<double>::infinity());  // (no certificate: always evaluated)
+      meshed = meshed || on_nodes(walls.piece(p).kind);
+      while (q < q_end && wall_piece_[q] < p) ++q;
+      if (q < q_end && wall_piece_[q] == p) {
+        wall_hist_.back() = wall_hist_[q];
+        wall_fn_.back() = wall_fn_[q];
+        wall_point_.back() = wall_point_[q];
+      }
+    }
+    if (old) {  // emptied: its entries hold no history, and no pass reads them
+      for (std::uint32_t e = old->first; e < old->last; ++e) {
+        wall_hist_[e] = ContactHistory<Dim>{};
+        wall_fn_[e] = 0.0;
+      }
+      old->first = old->last;
+      old->meshed = false;
+      old->min_gap = -std::numeric_limits<double>::infinity();
+    }
+    const auto last = static_cast<std::uint32_t>(wall_piece_.size());
+    if (last == first) {
+      patched_row_of_[i] = -1;
+      continue;
+    }
+    patched_row_of_[i] = static_cast<std::int32_t>(patched_rows_.size());
+    patched_rows_.push_back({i, first, last, meshed, x, particles.radius[i]});
+  }
+  ++stats_.patches;
+}
+
+template <int Dim>
+bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool planned = plan_patch(particles, walls, patch_slots_);
+  if (planned) patch(particles, walls, patch_slots_);
+  stats_.rebuild_seconds += seconds_since(t0);
+  return planned;
 }
 
 template <int Dim>
@@ -386,6 +580,15 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   old.wall_fn.swap(wall_fn_);
   old.wall_point.swap(wall_point_);
   old.row_id.swap(row_id_);
+  // The patches' state since the last build (with the lists it refers to), for the history.
+  old.extra_index.swap(extra_index_);
+  old.patched_rows.swap(patched_rows_);
+  old.patched_row_of.swap(patched_row_of_);
+  extra_index_.clear();
+  patched_rows_.clear();
+  patched_row_of_.clear();
+  patched_.clear();
+  patched_slots_.clear();
   const auto& old_pair_start = old.pair_start;
   const auto& old_pair_jid = old.pair_jid;
   const auto& old_pair_shear = old.pair_shear;
@@ -591,30 +794,38 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   pair_jid_.resize(np);
   pair_i_.resize(np);
   // Per row: sorted by partner id, then the history of the old row (a merge: both sorted).
-  // The rows cover every entry: each row clears its own (in parallel, not a serial assign).
+  // The rows cover every entry, and each row writes each of its entries' history once: the old
+  // one or none (in parallel, not a serial assign; cleared first and then copied over, the
+  // history's 56 bytes per pair were written twice: 3D WSA preset, rebuild -N%).
   auto one_row = [&](std::size_t k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) return;
-    std::fill(pair_shear_.begin() + b, pair_shear_.begin() + e_end, V{});
-    std::fill(pair_roll_.begin() + b, pair_roll_.begin() + e_end, R{});
-    std::fill(pair_fn_.begin() + b, pair_fn_.begin() + e_end, 0.0);
-    for (std::uint32_t a = b + 1; a < e_end; ++a) {
-      const std::uint32_t v = pair_j_[a];
-      const std::uint8_t img = periodic ? pair_img_[a] : 0;
-      const ParticleId kv = particles.id[v];
-      std::uint32_t c = a;
-      for (; c > b && particles.id[pair_j_[c - 1]] > kv; --c) {
-        pair_j_[c] = pair_j_[c - 1];
-        if (periodic) pair_img_[c] = pair_img_[c - 1];
-      }
-      pair_j_[c] = v;
-      if (periodic) pair_img_[c] = img;
-    }
+    // (The partners' identities gathered once, then sorted with them: a gather per comparison
+    // before.)
     for (std::uint32_t e = b; e < e_end; ++e) {
       pair_jid_[e] = particles.id[pair_j_[e]];
       pair_i_[e] = static_cast<std::uint32_t>(k);
     }
+    for (std::uint32_t a = b + 1; a < e_end; ++a) {
+      const std::uint32_t v = pair_j_[a];
+      const std::uint8_t img = periodic ? pair_img_[a] : 0;
+      const ParticleId kv = pair_jid_[a];
+      std::uint32_t c = a;
+      for (; c > b && pair_jid_[c - 1] > kv; --c) {
+        pair_j_[c] = pair_j_[c - 1];
+        pair_jid_[c] = pair_jid_[c - 1];
+        if (periodic) pair_img_[c] = pair_img_[c - 1];
+      }
+      pair_j_[c] = v;
+      pair_jid_[c] = kv;
+      if (periodic) pair_img_[c] = img;
+    }
     const ParticleId id_k = particles.id[k];
+    auto none = [&](std::uint32_t e) {
+      pair_shear_[e] = V{};
+      pair_roll_[e] = R{};
+      pair_fn_[e] = 0.0;
+    };
     if (from_restored) {
       for (std::uint32_t e = b; e < e_end; ++e) {
         const ParticleId jid = pair_jid_[e];
@@ -623,6 +834,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
           pair_shear_[e] = mine.shear_force;
           pair_roll_[e] = mine.rolling_moment;
           pair_fn_[e] = 1e-300;  // touching at the checkpoint
+        } else {
+          none(e);
         }
       }
       return;
@@ -641,17 +854,32 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
         pair_fn_[e] = old_pair_fn[q++];
         continue;
       }
+      none(e);
       const std::size_t o2 = old_of[pair_j_[e]];
       if (o2 >= old_rows) continue;
+      bool found = false;
       for (std::uint32_t r = old_pair_start[o2]; r < old_pair_start[o2 + 1]; ++r) {
         if (old_pair_jid[r] > id_k) break;
         if (old_pair_jid[r] == id_k) {
           pair_shear_[e] = -old_pair_shear[r];
           pair_roll_[e] = -old_pair_roll[r];
           pair_fn_[e] = old_pair_fn[r];
+          found = true;
           break;
         }
       }
+      if (found || old.extra_index.empty()) continue;
+      // A pair a patch appended: seen from its owner then (the same partner: the same way round).
+      const ParticleId jid = pair_jid_[e];
+      const PairIds key{std::min(id_k, jid), std::max(id_k, jid)};
+      const auto it = std::lower_bound(old.extra_index.begin(), old.extra_index.end(), key,
+                                       [](const auto& a, const PairIds& b) { return a.first < b; });
+      if (it == old.extra_index.end() || it->first != key) continue;
+      const std::uint32_t r = it->second;
+      const double sign = old_pair_jid[r] == jid ? 1.0 : -1.0;
+      pair_shear_[e] = sign * old_pair_shear[r];
+      pair_roll_[e] = sign * old_pair_roll[r];
+      pair_fn_[e] = old_pair_fn[r];
     }
   };
   build_shares_.reset(n, nt, 512);
@@ -753,8 +981,12 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
     const std::size_t o = old_of[k];
     if (o >= old_rows) continue;
-    std::uint32_t q = old_wall_start[o];
-    const std::uint32_t q_end = old_wall_start[o + 1];
+    std::uint32_t q = old_wall_start[o], q_end = old_wall_start[o + 1];
+    if (!old.patched_row_of.empty() && old.patched_row_of[o] >= 0) {  // a patched particle's row of its own
+      const WallRow& row = old.patched_rows[static_cast<std::size_t>(old.patched_row_of[o])];
+      q = row.first;
+      q_end = row.last;
+    }
     for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
       while (q < q_end && old_wall_piece[q] < wall_piece_[e]) ++q;
       if (q < q_end && old_wall_piece[q] == wall_piece_[e]) {
@@ -786,6 +1018,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   row_id_ = particles.id;
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
+  extra_begin_ = pair_start_[n];
   walls.reset_motion();
   walls_version_ = walls.version();
   stale_ = false;
@@ -914,13 +1147,14 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
                                                                       bool clear, const IntegratorSettings<Dim>* motion,
                                                                       bool check) {
   PassTimes times;
-  const std::size_t rebuilds = stats_.rebuilds;
+  const std::size_t rebuilds = stats_.rebuilds, patches = stats_.patches;
   const double rebuild_seconds = stats_.rebuild_seconds, pair_seconds = stats_.pair_seconds;
   const double wall_row_seconds = stats_.wall_row_seconds;
   const std::size_t shared_chunks = stats_.shared_chunks;
   stats_ = ContactStats{};
   stats_.shared_chunks = shared_chunks;
   stats_.rebuilds = rebuilds;
+  stats_.patches = patches;
   stats_.rebuild_seconds = rebuild_seconds;
   stats_.pair_seconds = pair_seconds;
   stats_.wall_row_seconds = wall_row_seconds;
@@ -953,14 +1187,14 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   const bool rolling = has_rolling(law), damping = law.normal_damping > 0.0;
   const bool periodic = !pair_img_.empty();
   // out: the pairs of a chunk taken from another thread, evaluated into `out` (not applied).
-  auto pair_rows = [&](SlotRange rows, SlotRange own, Halo* halo, PassStats& st, StolenList* out = nullptr) {
+  auto pair_entries = [&](SlotRange entries, SlotRange own, Halo* halo, PassStats& st, StolenList* out = nullptr) {
     auto with = [&]<bool Periodic, bool Deferred>() {
       if (rolling) {
-        if (damping) particle_rows<true, true, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
-        else particle_rows<true, false, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
+        if (damping) particle_rows<true, true, Periodic, Deferred>(particles, ctx.dt, entries, own, halo, st, out);
+        else particle_rows<true, false, Periodic, Deferred>(particles, ctx.dt, entries, own, halo, st, out);
       } else {
-        if (damping) particle_rows<false, true, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
-        else particle_rows<false, false, Periodic, Deferred>(particles, ctx.dt, rows, own, halo, st, out);
+        if (damping) particle_rows<false, true, Periodic, Deferred>(particles, ctx.dt, entries, own, halo, st, out);
+        else particle_rows<false, false, Periodic, Deferred>(particles, ctx.dt, entries, own, halo, st, out);
       }
     };
     if (out) {
@@ -970,6 +1204,18 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
       if (periodic) with.template operator()<true, false>();
       else with.template operator()<false, false>();
     }
+  };
+  auto pair_rows = [&](SlotRange rows, SlotRange own, Halo* halo, PassStats& st, StolenList* out = nullptr) {
+    pair_entries(SlotRange{pair_start_[rows.first], pair_start_[rows.last]}, own, halo, st, out);
+  };
+  // The patches' pairs and rows (after all rows: their particles are anyone's), applied
+  // directly by one thread; their time is neither the pairs' nor the rows' (see ContactStats).
+  const bool has_patches = pair_j_.size() > extra_begin_ || !patched_rows_.empty();
+  auto patched_pass = [&](PassStats& pp, PassStats& wp) {
+    if (pair_j_.size() > extra_begin_) pair_entries(SlotRange{extra_begin_, pair_j_.size()}, SlotRange{0, n}, nullptr, pp);
+    if (!patched_rows_.empty())
+      wall_rows(particles, walls, ctx.dt, patched_rows_.data(), patched_rows_.data() + patched_rows_.size(), nullptr,
+                wp);
   };
   // The rows of `own`, a block of kFusedRows at a time: its pairs, then its wall contacts, while
   // the block's particles are still in cache (after the whole particle pass they were not: the
@@ -991,7 +1237,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
       while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
       if (w_end > w) {
         const auto t1 = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
-        wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, wp);
+        wall_rows(particles, walls, ctx.dt, wall_rows_.data() + w, wall_rows_.data() + w_end, loads, wp);
         if (timed) stats_.wall_row_seconds += seconds_since(t1);
       }
       w = w_end;
@@ -1003,6 +1249,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
     PassStats pp, wp;
     if (clear) clear_forces(particles, SlotRange{0, n});
     all_rows(SlotRange{0, n}, nullptr, nullptr, pp, wp, true);
+    if (has_patches) patched_pass(pp, wp);
     advance(0, SlotRange{0, n});
     stats_.particle_contacts = pp.contacts;
     stats_.wall_contacts = wp.contacts;
@@ -1082,7 +1329,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
           while (w_end < wall_rows_.size() && wall_rows_[w_end].slot < rows.last) ++w_end;
           if (w_end > w) {
             const auto t1 = t == 0 ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
-            wall_rows(particles, walls, ctx.dt, SlotRange{w, w_end}, loads, my_wp);
+            wall_rows(particles, walls, ctx.dt, wall_rows_.data() + w, wall_rows_.data() + w_end, loads, my_wp);
             if (t == 0) stats_.wall_row_seconds += seconds_since(t1);
           }
           w = w_end;
@@ -1134,6 +1381,10 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
             particles.moment[k] += h.moment[k];
           }
         }
+      }
+      if (has_patches) {  // once every thread has merged
+        FLEXDEM_OMP(barrier)
+        if (t == 0) patched_pass(my_pp, my_wp);
       }
       // Once every thread has merged, all forces are final and no thread reads a particle any more
       // (pairs across blocks are read before the first barrier): the slots move on, each thread
@@ -1299,7 +1550,7 @@ template <class T, int Dim, bool Rolling, bool Damping, bool Periodic, int B>
 
 template <int Dim>
 template <bool Rolling, bool Damping, bool Periodic, bool Deferred>
-void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own,
+void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRange entries, SlotRange own,
                                        Halo* halo, PassStats& st, StolenList* out) {
   constexpr int W = simd::kWidth, RD = kRotDim<Dim>, B = 64;
   constexpr std::uint32_t kLookahead = 32;
@@ -1420,8 +1671,8 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   // pass but no longer does to the gone list. (A history is non-zero only while the
   // normal force stored with it is: the rebuild carries both.)
   int count = 0, gone = 0;
-  const std::uint32_t e_end = pair_start_[rows.last];
-  for (std::uint32_t e = pair_start_[rows.first]; e < e_end; ++e) {
+  const auto e_end = static_cast<std::uint32_t>(entries.last);
+  for (auto e = static_cast<std::uint32_t>(entries.first); e < e_end; ++e) {
     const std::uint32_t i = pi[e], j = pj[e];
     V xj = x[j];
     if constexpr (Periodic) xj += shift[img[e]];
@@ -1486,8 +1737,8 @@ void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* 
 }
 
 template <int Dim>
-void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows,
-                                   PieceLoad<Dim>* loads, PassStats& st) {
+void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, const WallRow* first,
+                                   const WallRow* last, PieceLoad<Dim>* loads, PassStats& st) {
   // A row's pieces that may touch it. Built in place (a candidate built on the stack and
   // copied in was read back in 64-byte words before its narrower stores had landed: a
   // store-forwarding stall per candidate, a quarter of the mesh pass).
@@ -1556,16 +1807,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     }
   };
 
-  const std::uint32_t e_last = wall_rows_[rows.last - 1].last - 1;  // the call's last entry
+  const std::uint32_t e_last = last[-1].last - 1;  // the call's last entry (a row emptied by a patch keeps its last)
   // How far each piece can have moved since the build: its nodes' largest displacement, or
   // the whole boundary's when that is not known (WSA's nodes move unevenly: there the
   // certificate skips 47% of the mesh entries with it, 35% with the whole boundary's).
   const std::span<const double> piece_motion = W.piece_motion();
   const double* piece_moved = piece_motion.empty() ? nullptr : piece_motion.data();
   constexpr double kClear = 1e-9;  // a barycentric weight this far from zero is clear of roundoff
-  for (auto it = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.first),
-            last = wall_rows_.begin() + static_cast<std::ptrdiff_t>(rows.last);
-       it != last; ++it) {
+  for (const WallRow* it = first; it != last; ++it) {
     const std::size_t i = it->slot;
     const std::uint32_t b = it->first, e_end = it->last;
     // The row 4 on: its mass (the pair pass without damping never reads it, so it is not in
@@ -1579,7 +1828,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       __builtin_prefetch(&P.omega[ahead.slot]);
       __builtin_prefetch(&P.force[ahead.slot], 1);
       __builtin_prefetch(&P.moment[ahead.slot], 1);
-      __builtin_prefetch(&wall_hist_[ahead.first], 1);
+      __builtin_prefetch(wall_hist_.data() + ahead.first, 1);  // (a row a patch emptied may end the arrays)
     }
     const double r = P.radius[i];
     const V x = P.position[i];

@@ -72,6 +72,12 @@ struct ContactSettings {
   // move far (a rattler in a corner, a membrane triangle that lost its particles) then no
   // longer end the lists' life for the many that barely move (ContactSystem, lists).
   double own_skin_factor = 2.0;
+  // Patches (refresh() and step(); ContactSystem, lists): when only a few particles have used
+  // up their skins (those past kPatchFrom of it: at most max(4, n / 1000)), those few get
+  // lists of their own from where they are, and the others keep theirs; the next rebuild of
+  // all comes when the patched particles or their pairs would pass a share of the lists, the
+  // walls use up their part, or the radii grow. false: every used-up skin is a rebuild.
+  bool patch_lists = true;
 };
 
 /// What ContactSystem::step spent, on thread 0 when threaded [s].
@@ -87,7 +93,8 @@ struct ContactStats {
   std::size_t sliding = 0;             // contacts at the Coulomb limit
   double contact_force_sum = 0.0;      // [N] sum of |F| over touching contacts
   std::size_t rebuilds = 0;            // broad-phase rebuilds since the start
-  double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting included)
+  std::size_t patches = 0;             // lists patched instead (ContactSettings::patch_lists) since the start
+  double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting and patches included)
   double pair_seconds = 0.0;           // [s] wall-clock time of the particle pairs in the force passes
                                        //     since the start (thread 0's rows when threaded)
   double wall_row_seconds = 0.0;       // [s] the same for the particle-wall contacts (the triangles'
@@ -111,6 +118,9 @@ class ContactSystem {
   bool refresh(ParticleStore<Dim>& particles, Walls<Dim>& walls);
   /// Whether the next update() rebuilds: stale, walls changed, or the skin is used up.
   bool needs_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const;
+  /// Whether the next refresh() (or step()) rebuilds all lists, not a patch of a few particles'
+  /// (ContactSettings::patch_lists): a checkpoint waits for one, as a resumed run rebuilds first.
+  bool needs_full_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const;
   /// Forces and moments of all touching contacts added to the particles,
   /// and the per-piece loads of the walls (cleared first).
   void compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx);
@@ -162,17 +172,17 @@ class ContactSystem {
   /// Visits every touching particle-particle contact: f(slot_i, slot_j, normal_force, history).
   template <class F>
   void for_each_particle_contact(const ParticleStore<Dim>& p, F&& f) const {
-    for (std::size_t i = 0; i + 1 < pair_start_.size(); ++i)
-      for (std::uint32_t e = pair_start_[i]; e < pair_start_[i + 1]; ++e)
-        if (pair_fn_[e] > 0.0) f(i, pair_j_[e], pair_fn_[e], pair_history(e));
+    for (std::size_t e = 0; e < pair_j_.size(); ++e)  // (the rows in order, then the patches' pairs)
+      if (pair_fn_[e] > 0.0) f(std::size_t{pair_i_[e]}, pair_j_[e], pair_fn_[e], pair_history(e));
     (void)p;
   }
   /// Visits every touching particle-wall contact: f(slot, piece, contact_point, normal_force).
   template <class F>
   void for_each_wall_contact(F&& f) const {
-    for (std::size_t i = 0; i + 1 < wall_start_.size(); ++i)
-      for (std::uint32_t e = wall_start_[i]; e < wall_start_[i + 1]; ++e)
-        if (wall_fn_[e] > 0.0) f(i, wall_piece_[e], wall_point_[e], wall_fn_[e]);
+    for (const auto* rows : {&wall_rows_, &patched_rows_})  // (in slot order, then the patches' rows)
+      for (const WallRow& row : *rows)
+        for (std::uint32_t e = row.first; e < row.last; ++e)
+          if (wall_fn_[e] > 0.0) f(std::size_t{row.slot}, wall_piece_[e], wall_point_[e], wall_fn_[e]);
   }
   /// Contact history of the particle pair with these ids, seen from a (the force on a), or
   /// nothing when not listed.
@@ -304,14 +314,27 @@ class ContactSystem {
   /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.
   /// Deferred: the forces and moments are not applied but stored in `out`, for the owner of
   /// the rows to apply with apply_stolen().
+  /// (`entries`: the pairs [first, last), all of a range of rows or the patches'.)
   template <bool Rolling, bool Damping, bool Periodic, bool Deferred>
-  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange rows, SlotRange own, Halo* halo, PassStats& st,
+  void particle_rows(ParticleStore<Dim>& P, double dt, SlotRange entries, SlotRange own, Halo* halo, PassStats& st,
                      StolenList* out);
   /// The forces and moments of a chunk's stored batches, added as particle_rows would have.
   static void apply_stolen(ParticleStore<Dim>& P, const StolenBatch* b, SlotRange own, Halo* halo);
-  /// The wall contacts of wall_rows_[rows.first, rows.last).
-  void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, SlotRange rows, PieceLoad<Dim>* loads,
-                 PassStats& st);
+  struct WallRow;
+  /// The wall contacts of the rows [first, last) (of wall_rows_ or patched_rows_).
+  void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, const WallRow* first, const WallRow* last,
+                 PieceLoad<Dim>* loads, PassStats& st);
+  /// The particles whose lists a patch would give them now (ContactSettings::patch_lists), into
+  /// `slots`; false: the lists must be rebuilt (or nothing is used up).
+  bool plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, std::vector<std::uint32_t>& slots) const;
+  /// Gives the particles of `slots` lists of their own from where they are: their pairs not
+  /// listed yet appended after the rows (extra_begin_ on), their wall rows replaced by rows of
+  /// patched_rows_ (entries after the CSR's), their own skins and anchors new.
+  void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const std::vector<std::uint32_t>& slots);
+  /// plan_patch() and patch(), timed with the rebuilds; false: nothing patched.
+  bool try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls);
+  // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
+  static constexpr double kPatchFrom = 0.5;
   /// face_ for this pass: the plane of every active triangle (3D).
   void face_planes(const Walls<Dim>& walls);
 
@@ -362,6 +385,20 @@ class ContactSystem {
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 
+  // Patches since the last build (plan_patch, patch). A patched particle's pairs not in the rows
+  // are appended to the pair arrays from extra_begin_ on (owner pair_i_, the lower slot; found
+  // by identities in extra_index_); its wall row is emptied (first = last, histories moved)
+  // and a row of its own appended to patched_rows_, whose entries follow the CSR's. The pass
+  // evaluates both after the rows, on one thread.
+  std::uint32_t extra_begin_ = 0;
+  using PairIds = std::pair<ParticleId, ParticleId>;  // (lower identity, higher)
+  std::vector<std::pair<PairIds, std::uint32_t>> extra_index_;  // sorted: the appended pairs' entries
+  std::vector<WallRow> patched_rows_;
+  std::vector<std::int32_t> patched_row_of_;  // per slot: its row in patched_rows_, -1: none
+  std::vector<std::uint8_t> patched_;         // per slot: patched since the build
+  std::vector<std::uint32_t> patched_slots_;  // those slots
+  std::vector<std::uint32_t> patch_slots_;    // try_patch()'s plan
+
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;
   // Own skins (ContactSettings::own_skin_factor), set at each build. A particle that has moved
@@ -386,6 +423,9 @@ class ContactSystem {
     std::vector<ContactHistory<Dim>> wall_hist;
     std::vector<double> pair_fn, wall_fn;
     std::vector<V> wall_point;
+    std::vector<std::pair<PairIds, std::uint32_t>> extra_index;  // the patches' (see extra_begin_)
+    std::vector<WallRow> patched_rows;
+    std::vector<std::int32_t> patched_row_of;
   };
   Lists previous_;
   struct Found {

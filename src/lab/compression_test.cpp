@@ -276,6 +276,7 @@ class Runner {
   void set_skins() {
     sim_.contacts().settings().skin = spec_.skin_fraction * rmin_;
     sim_.contacts().settings().own_skin_factor = spec_.own_skin_factor;
+    sim_.contacts().settings().patch_lists = spec_.patch_lists;
   }
 
   void load_specimen() {
@@ -487,7 +488,7 @@ class Runner {
       if ((by_steps || by_time) && !checkpoint_due_) checkpoint_due_ = true;
       if (!checkpoint_due_) continue;
       if (due_since == 0) due_since = k;
-      const bool rebuild_due = sim_.contacts().needs_rebuild(sim_.particles(), sim_.walls());
+      const bool rebuild_due = sim_.contacts().needs_full_rebuild(sim_.particles(), sim_.walls());
       if (!rebuild_due && k - due_since < kCheckpointWait) continue;
       checkpoint();
       if (!rebuild_due) sim_.contacts().request_rebuild();  // as the resumed run will
@@ -893,7 +894,8 @@ class Runner {
     log_ += fmt::format("profile: of forces, particle pairs {:.3f} s, particle-wall {:.3f} s{}\n",
                         sim_.contacts().stats().pair_seconds, sim_.contacts().stats().wall_row_seconds,
                         resolve_threads(sim_.settings().threads) > 1 ? " (thread 0's rows)" : "");
-    log_ += fmt::format("profile: of detect, {} neighbour list rebuilds {:.3f} s\n", sim_.contacts().stats().rebuilds,
+    log_ += fmt::format("profile: of detect, {} neighbour list rebuilds and {} patches {:.3f} s\n",
+                        sim_.contacts().stats().rebuilds, sim_.contacts().stats().patches,
                         sim_.contacts().stats().rebuild_seconds);
     JsonObject j;
     j.set("flexdem_version", FLEXDEM_VERSION)

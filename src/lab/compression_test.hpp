@@ -49,6 +49,7 @@ struct CompressionSpec {
   double dt_safety = 0.5;
   double skin_fraction = 0.5;          // Verlet skin / rmin
   double own_skin_factor = 2.0;        // ContactSettings::own_skin_factor (0: one skin for all)
+  bool patch_lists = true;             // ContactSettings::patch_lists (false: every used-up skin a rebuild)
   // stress control
   double sigma3 = 2e5;                 // [Pa]
   double relaxation = 0.5;             // alpha_r

@@ -52,6 +52,7 @@ CompressionSpec read_compression_spec(ConfigReader& cfg) {
   s.skin_fraction = cfg.get_double("run.skin_fraction", s.skin_fraction, Range{0.0, 2.0, true, false}, "of rmin");
   s.own_skin_factor = cfg.get_double("run.own_skin_factor", s.own_skin_factor, Range::closed(0.0, 10.0),
                                      "of a particle's or node's last displacement");
+  s.patch_lists = cfg.get_bool("run.patch_lists", s.patch_lists);
 
   s.count = static_cast<std::size_t>(cfg.get_int("specimen.count", two ? 1000 : 3000, Range::at_least(2), "particles"));
   s.radius_ratio = cfg.get_double("specimen.radius_ratio", 2.0, Range::closed(1.0, 10.0));

@@ -54,6 +54,7 @@ TEST(BroadPhase, CellGridFindsTheSamePairsAsBruteForce3D) { grid_equals_brute_fo
 TEST(BroadPhase, RebuildsOnlyWhenTheSkinIsUsedUp) {
   SimulationSettings<3> s;
   s.contact.skin = 0.02;
+  s.contact.patch_lists = false;  // (a patch would renew the lists instead: see ListsPatched...)
   s.motion.local_damping = 0.0;
   s.dt = 1e-5;
   Simulation<3> sim(s);
@@ -75,6 +76,7 @@ TEST(BroadPhase, AParticleThatMovedFarGetsASkinOfItsOwn) {
     SimulationSettings<3> s;
     s.contact.skin = 0.02;
     s.contact.own_skin_factor = factor;
+    s.contact.patch_lists = false;
     s.motion.local_damping = 0.0;
     s.dt = 1e-5;
     Simulation<3> sim(s);
@@ -98,11 +100,12 @@ TEST(BroadPhase, AParticleThatMovedFarGetsASkinOfItsOwn) {
 // lists live longer than with one skin for all. (Fails with a reach that leaves out the own
 // skin, or a wall check that credits the nodes more skin than their lists have.)
 TEST(BroadPhase, OwnSkinsMissNoContact) {
-  std::size_t rebuilds[2] = {0, 0};
-  for (const int own : {0, 1}) {
+  std::size_t rebuilds[3] = {0, 0, 0}, patches[3] = {0, 0, 0};
+  for (const int own : {0, 1, 2}) {  // one skin; own skins; own skins and patches
     SimulationSettings<2> s;
     s.motion.local_damping = 0.0;
     s.contact.own_skin_factor = own ? 2.0 : 0.0;
+    s.contact.patch_lists = own == 2;
     Simulation<2> sim(s);
     auto& p = sim.particles();
     std::mt19937_64 rng(11);
@@ -146,8 +149,13 @@ TEST(BroadPhase, OwnSkinsMissNoContact) {
     EXPECT_GT(pair_touches, 1000u);
     EXPECT_GT(wall_touches, 1000u);
     rebuilds[own] = sim.contacts().stats().rebuilds;
+    patches[own] = sim.contacts().stats().patches;
   }
   EXPECT_LT(rebuilds[1], rebuilds[0]);
+  EXPECT_EQ(patches[1], 0u);
+  std::printf("rebuilds %zu %zu %zu patches %zu\n", rebuilds[0], rebuilds[1], rebuilds[2], patches[2]);
+  EXPECT_GT(patches[2], 0u);
+  EXPECT_LT(rebuilds[2], rebuilds[1]);
 }
 
 TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
