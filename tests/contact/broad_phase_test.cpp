@@ -1,6 +1,7 @@
 // The cell grid with a Verlet skin finds exactly the pairs brute force finds.
 #include <gtest/gtest.h>
 
+#include <memory>
 #include <random>
 
 #include "contact/geometry.hpp"
@@ -153,7 +154,6 @@ TEST(BroadPhase, OwnSkinsMissNoContact) {
   }
   EXPECT_LT(rebuilds[1], rebuilds[0]);
   EXPECT_EQ(patches[1], 0u);
-  std::printf("rebuilds %zu %zu %zu patches %zu\n", rebuilds[0], rebuilds[1], rebuilds[2], patches[2]);
   EXPECT_GT(patches[2], 0u);
   EXPECT_LT(rebuilds[2], rebuilds[1]);
 }
@@ -233,6 +233,55 @@ void a_wall_history_carried_by_a_rebuild_ends_with_its_contact(bool triangle) {
   EXPECT_EQ(b.contacts().stats().wall_contacts, 1u);
   EXPECT_EQ(b.walls().load(0).force, fresh.walls().load(0).force);
 }
+// A patch carries the histories as a rebuild does: a sphere sliding on a floor under gravity
+// (its wall contact's history moved to a row of its own at every patch) into a fixed sphere (a
+// pair a patch appends, and a rebuild then takes over) moves the same to the bit with patches
+// as with a rebuild at every used-up skin (one contact of each kind at a time: the same sums).
+// Fails if a patch drops the wall history or misses the new pair.
+TEST(ContactHistory, CarriedThroughPatchesAsThroughRebuilds) {
+  auto make = [](bool patches) {
+    SimulationSettings<3> s;
+    s.contact.skin = 0.02;
+    s.contact.patch_lists = patches;
+    s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.3}};
+    s.contact.particle = ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.3};
+    s.motion.local_damping = 0.0;
+    s.motion.gravity = Vec3{{0.0, 0.0, -10.0}};
+    s.dt = 1e-5;
+    auto sim = std::make_unique<Simulation<3>>(s);
+    Plane<3> floor;
+    floor.normal = Vec3{{0, 0, 1}};
+    sim->walls().add_plane(floor);
+    auto& p = sim->particles();
+    p.add(0, Vec3{{0.0, 0.0, 0.0999}}, 0.1, 2650.0);
+    p.velocity[0] = Vec3{{1.0, 0.0, 0.0}};  // half the skin in 1000 steps
+    const std::size_t wall = p.add(1, Vec3{{0.45, 0.0, 0.1}}, 0.1, 2650.0);
+    p.fixed[wall] = 1;
+    p.add(2, Vec3{{-3.0, 0.0, 5.0}}, 0.1, 2650.0);  // far away, falling
+    sim->initialize();
+    return sim;
+  };
+  auto with = make(true), without = make(false);
+  std::size_t floor_steps = 0, pair_steps = 0;
+  for (int step = 0; step < 40000; ++step) {
+    with->step();
+    without->step();
+    floor_steps += with->contacts().stats().wall_contacts;
+    pair_steps += with->contacts().stats().particle_contacts;
+    const auto slot = [](const Simulation<3>& sim) {  // (the slots are sorted at rebuilds)
+      for (std::size_t k = 0; k < sim.particles().size(); ++k)
+        if (sim.particles().id[k] == 0) return k;
+      return std::size_t{0};
+    };
+    ASSERT_EQ(with->particles().position[slot(*with)], without->particles().position[slot(*without)]) << step;
+    ASSERT_EQ(with->particles().omega[slot(*with)], without->particles().omega[slot(*without)]) << step;
+  }
+  EXPECT_GT(with->contacts().stats().patches, 5u);
+  EXPECT_LT(with->contacts().stats().rebuilds, without->contacts().stats().rebuilds);
+  EXPECT_GT(floor_steps, 30000u);
+  EXPECT_GT(pair_steps, 10u);
+}
+
 TEST(ContactHistory, AWallHistoryCarriedByARebuildEndsWithItsContact) {
   a_wall_history_carried_by_a_rebuild_ends_with_its_contact(false);
 }
