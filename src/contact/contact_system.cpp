@@ -204,8 +204,8 @@ bool ContactSystem<Dim>::update(const ParticleStore<Dim>& particles, Walls<Dim>&
 template <int Dim>
 bool ContactSystem<Dim>::needs_full_rebuild(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) const {
   if (!needs_rebuild(particles, walls)) return false;
-  std::vector<std::uint32_t> slots;
-  return !plan_patch(particles, walls, slots);
+  PatchPlan plan;
+  return !plan_patch(particles, walls, plan);
 }
 
 template <int Dim>
@@ -268,16 +268,21 @@ void ContactSystem<Dim>::refresh_now(ParticleStore<Dim>& particles, Walls<Dim>& 
 
 template <int Dim>
 bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls,
-                                    std::vector<std::uint32_t>& slots) const {
+                                    PatchPlan& plan) const {
   // A patch keeps the lists of everyone else: it pays while the particles past kPatchFrom of
-  // their skins are few (those the lists' end waits for are then only the others, at most
-  // kPatchFrom of theirs), the walls' term holds for the others' displacements, and the
-  // patches since the build stay a small share (their pairs and rows run on one thread).
-  slots.clear();
+  // their skins are few (the lists' end then waits for the others, at most kPatchFrom of theirs),
+  // the walls' term holds for the others' displacements once the nodes past kPatchFrom of what
+  // those leave open have wider skins, and the patches since the build stay a small share
+  // (their pairs and rows run on one thread).
+  plan.slots.clear();
+  plan.nodes.clear();
   if (!settings_.patch_lists || periodic_.any() || lists_invalid(particles, walls)) return false;
   const std::size_t n = particles.size();
-  const std::size_t at_once = std::max<std::size_t>(4, n / 1000), in_all = std::max<std::size_t>(8, n / 200);
-  if (patched_slots_.size() >= in_all || pair_j_.size() - extra_begin_ > pair_start_[n] / 50) return false;
+  // (At n / 1000 and n / 200, the 3D WSA preset rebuilt 18 times, 13 at these; no fewer at n / 200 and n / 50.)
+  const std::size_t at_once = std::max<std::size_t>(4, n / 400), in_all = std::max<std::size_t>(8, n / 100);
+  if (patched_slots_.size() >= in_all || pair_j_.size() - extra_begin_ > pair_start_[n] / 50 ||
+      patched_rows_.size() > std::max<std::size_t>(16, n / 50))
+    return false;
   const double half = 0.5 * settings_.skin;
   const double from2 = kPatchFrom * kPatchFrom * half * half;  // (skin_extent's measure)
   double rest = 0.0;
@@ -285,27 +290,41 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
     if (particles.radius[i] != radius_at_build_[i]) return false;  // grown: a rebuild
     const double d2 = norm2(particles.position[i] - pos_at_build_[i]) * skin_weight_[i];
     if (d2 > from2) {
-      if (slots.size() == at_once) return false;
-      slots.push_back(static_cast<std::uint32_t>(i));
+      if (plan.slots.size() == at_once) return false;
+      plan.slots.push_back(static_cast<std::uint32_t>(i));
     } else {
       rest = std::max(rest, d2);
     }
   }
-  if (slots.empty() || patched_slots_.size() + slots.size() > in_all) return false;
-  return !skin_used_up(rest, 0.0, walls);
+  if (patched_slots_.size() + plan.slots.size() > in_all) return false;
+  // The walls' term (skin_used_up) with the others' displacement: what it leaves open.
+  const double open = half - std::sqrt(rest);
+  if (walls.rigid_motion() - half > open) return false;
+  if (walls.max_motion() - half > kPatchFrom * open) {
+    const std::span<const double> disp = walls.node_displacements();
+    if (disp.size() != node_skin_.size()) return false;  // not known
+    const double factor = std::max(settings_.own_skin_factor, 1.0), cap = 2.0 * settings_.skin;
+    for (std::size_t k = 0; k < disp.size(); ++k) {
+      if (disp[k] - node_skin_[k] <= kPatchFrom * open) continue;
+      const double wider = std::min(std::max(node_skin_[k], factor * disp[k]), cap);
+      if (disp[k] - wider > kPatchFrom * open || plan.nodes.size() == at_once) return false;
+      plan.nodes.push_back({static_cast<NodeId>(k), wider});
+    }
+  }
+  return !plan.slots.empty() || !plan.nodes.empty();
 }
 
 template <int Dim>
-void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls,
-                               const std::vector<std::uint32_t>& slots) {
+void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const PatchPlan& plan) {
   const std::size_t n = particles.size();
   const double half = 0.5 * settings_.skin, rmax = particles.max_radius();
   const double factor = settings_.own_skin_factor;
   if (patched_.size() != n) patched_.assign(n, 0);
   if (patched_row_of_.size() != n) patched_row_of_.assign(n, -1);
-  // (1) Each one's anchor is where it is now, its own skin as a rebuild would give it (from
-  // its displacement since the last anchor): the check measures it from there on.
-  for (const std::uint32_t i : slots) {
+  // (1) Each particle's anchor is where it is now, its own skin as a rebuild would give it (from
+  // its displacement since the last anchor): the check measures it from there on. The nodes'
+  // wider skins.
+  for (const std::uint32_t i : plan.slots) {
     const double r = particles.radius[i];
     double own = half;
     if (factor > 0.0) {
@@ -320,15 +339,19 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       patched_slots_.push_back(i);
     }
   }
+  for (const auto& [node, skin] : plan.nodes) node_skin_[node] = skin;
   // (2) Pairs within r_i + s_i + r_j + s_j of the others' anchors (the rule of a build: a pair
   // listed neither way keeps its gap while each stays within its own skin of its anchor). The
   // grid holds the anchors of the build; those patched since are looked at apart.
+  const auto key_of = [&](std::uint32_t a, std::uint32_t b) {
+    return PairIds{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
+  };
+  const auto by_key = [](const auto& x, const PairIds& k) { return x.first < k; };
   auto listed = [&](std::uint32_t a, std::uint32_t b) {  // slots a < b
     const auto row_first = pair_jid_.begin() + pair_start_[a], row_last = pair_jid_.begin() + pair_start_[a + 1];
     if (std::binary_search(row_first, row_last, particles.id[b])) return true;  // (rows by partner id)
-    const PairIds key{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
-    const auto it = std::lower_bound(extra_index_.begin(), extra_index_.end(), key,
-                                     [](const auto& x, const PairIds& k) { return x.first < k; });
+    const PairIds key = key_of(a, b);
+    const auto it = std::lower_bound(extra_index_.begin(), extra_index_.end(), key, by_key);
     return it != extra_index_.end() && it->first == key;
   };
   auto consider = [&](std::uint32_t i, std::uint32_t j) {
@@ -337,21 +360,19 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
     if (!(norm2(pos_at_build_[j] - pos_at_build_[i]) < reach * reach)) return;
     const std::uint32_t a = std::min(i, j), b = std::max(i, j);
     if (listed(a, b)) return;
-    const auto e = static_cast<std::uint32_t>(pair_j_.size());
+    const PairIds key = key_of(a, b);
+    extra_index_.insert(std::lower_bound(extra_index_.begin(), extra_index_.end(), key, by_key),
+                        {key, static_cast<std::uint32_t>(pair_j_.size())});
     pair_i_.push_back(a);
     pair_j_.push_back(b);
     pair_jid_.push_back(particles.id[b]);
     pair_shear_.push_back(V{});
     pair_roll_.push_back(R{});
     pair_fn_.push_back(0.0);
-    const PairIds key{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
-    extra_index_.insert(std::lower_bound(extra_index_.begin(), extra_index_.end(), key,
-                                         [](const auto& x, const PairIds& k) { return x.first < k; }),
-                        {key, e});
   };
   const double wide = rmax + half;  // no reach_ is longer
-  for (const std::uint32_t i : slots) {
-    const V x = pos_at_build_[i];
+  for (const std::uint32_t i : plan.slots) {
+    const V& x = pos_at_build_[i];
     V lo = x, hi = x;
     for (int d = 0; d < Dim; ++d) {
       lo[d] -= reach_[i] + wide;
@@ -362,40 +383,97 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
     });
     for (const std::uint32_t j : patched_slots_) consider(i, j);
   }
-  // (3) Wall rows: every active piece within r_i + s_i + s_p of the centre now, with the
+  // (3) Wall rows, from each one's anchor: every active piece within r_i + s_i + s_p of it, the
   // piece's motion since the build added (the rule of a build, for the piece where it was
-  // then). Histories come from the particle's row, which is emptied.
+  // then). The gaps (the certificate of wall_rows) from where the particle is, less the same
+  // motion: an entry with a gap does not touch now, and its history goes, as at a build (so a
+  // row skipped whole holds none). The mesh pieces' boxes, skins and motions once.
   const double rigid = walls.rigid_motion();
-  std::vector<PieceId> near;
-  for (const std::uint32_t i : slots) {
-    const V x = particles.position[i];
+  struct MeshBox {
+    PieceId piece;
+    V lo, hi;
+    double skin, moved;
+  };
+  std::vector<MeshBox> mesh;
+  for (PieceId p = 0; p < walls.piece_count(); ++p) {
+    const Piece<Dim>& pc = walls.piece(p);
+    if (!pc.active || !on_nodes(pc.kind)) continue;
+    MeshBox m{p, walls.node_position(pc.nodes[0]), walls.node_position(pc.nodes[0]), 0.0, 0.0};
+    for (int k = 0; k < Dim; ++k) {
+      m.skin = std::max(m.skin, node_skin_[pc.nodes[k]]);
+      m.moved = std::max(m.moved, walls.node_displacement(pc.nodes[k]));
+      for (int d = 0; d < Dim; ++d) {
+        m.lo[d] = std::min(m.lo[d], walls.node_position(pc.nodes[k])[d]);
+        m.hi[d] = std::max(m.hi[d], walls.node_position(pc.nodes[k])[d]);
+      }
+    }
+    mesh.push_back(m);
+  }
+  // The particles whose rows change: the patched ones, and any within reach of a piece of a
+  // widened node (found by their anchors).
+  std::vector<std::uint32_t> rows = plan.slots;
+  if (!plan.nodes.empty()) {
+    std::vector<std::uint8_t> widened(walls.node_count(), 0);
+    for (const auto& nd : plan.nodes) widened[nd.first] = 1;
+    std::vector<std::uint8_t> taken(n, 0);
+    for (const std::uint32_t i : rows) taken[i] = 1;
+    auto take = [&](std::uint32_t i) {
+      if (!taken[i]) {
+        taken[i] = 1;
+        rows.push_back(i);
+      }
+    };
+    for (const MeshBox& m : mesh) {
+      const Piece<Dim>& pc = walls.piece(m.piece);
+      bool touched = false;
+      for (int k = 0; k < Dim; ++k) touched = touched || widened[pc.nodes[k]];
+      if (!touched) continue;
+      const double reach = wide + m.skin + m.moved;
+      V lo = m.lo, hi = m.hi;
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] -= reach;
+        hi[d] += reach;
+      }
+      grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
+        if (!patched_[i]) take(i);
+      });
+      for (const std::uint32_t i : patched_slots_) take(i);
+    }
+    std::sort(rows.begin() + static_cast<std::ptrdiff_t>(plan.slots.size()), rows.end());
+  }
+  const double inf = std::numeric_limits<double>::infinity();
+  struct Near {
+    PieceId piece;
+    double gap;
+  };
+  std::vector<Near> near;
+  for (const std::uint32_t i : rows) {
+    const V x = pos_at_build_[i];
+    const V& now = particles.position[i];  // (x itself for a patched particle)
+    const double r = particles.radius[i];
     near.clear();
+    std::size_t m = 0;
     for (PieceId p = 0; p < walls.piece_count(); ++p) {
       const Piece<Dim>& pc = walls.piece(p);
       if (!pc.active) continue;
       if (pc.kind == PieceKind::Plane) {
-        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p, -inf});
         continue;
       }
       if (pc.kind == PieceKind::Cylinder) {
-        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p, -inf});
         continue;
       }
-      double piece_skin = 0.0, moved = 0.0;
-      V plo = walls.node_position(pc.nodes[0]), phi = plo;
-      for (int k = 0; k < Dim; ++k) {
-        piece_skin = std::max(piece_skin, node_skin_[pc.nodes[k]]);
-        moved = std::max(moved, walls.node_displacement(pc.nodes[k]));
-        for (int d = 0; d < Dim; ++d) {
-          plo[d] = std::min(plo[d], walls.node_position(pc.nodes[k])[d]);
-          phi[d] = std::max(phi[d], walls.node_position(pc.nodes[k])[d]);
-        }
-      }
-      const double reach = reach_[i] + piece_skin + moved;
+      while (mesh[m].piece != p) ++m;  // (the boxes in piece order)
+      const MeshBox& b = mesh[m];
+      const double reach = reach_[i] + b.skin + b.moved;
       bool apart = false;
-      for (int d = 0; d < Dim; ++d) apart = apart || x[d] < plo[d] - reach || x[d] > phi[d] + reach;
+      for (int d = 0; d < Dim; ++d) apart = apart || x[d] < b.lo[d] - reach || x[d] > b.hi[d] + reach;
       if (apart) continue;
-      if (closest_on_piece(walls, p, x).distance2 < reach * reach) near.push_back(p);
+      if (const double d2 = closest_on_piece(walls, p, x).distance2; d2 < reach * reach) {
+        const double d2_now = now == x ? d2 : closest_on_piece(walls, p, now).distance2;
+        near.push_back({p, std::sqrt(d2_now) - r - b.moved});
+      }
     }
     // The particle's row: of its last patch, or of the build.
     WallRow* old = nullptr;
@@ -403,22 +481,24 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       old = &patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
     } else {
       const auto it = std::lower_bound(wall_rows_.begin(), wall_rows_.end(), i,
-                                       [](const WallRow& r, std::uint32_t slot) { return r.slot < slot; });
+                                       [](const WallRow& w, std::uint32_t slot) { return w.slot < slot; });
       if (it != wall_rows_.end() && it->slot == i) old = &*it;
     }
     const auto first = static_cast<std::uint32_t>(wall_piece_.size());
     bool meshed = false;
+    double least = inf;
     std::uint32_t q = old ? old->first : 0;
     const std::uint32_t q_end = old ? old->last : 0;
-    for (const PieceId p : near) {  // (ascending pieces, as the old row's)
-      wall_piece_.push_back(p);
+    for (const Near& c : near) {  // (ascending pieces, as the old row's)
+      wall_piece_.push_back(c.piece);
       wall_hist_.push_back(ContactHistory<Dim>{});
       wall_fn_.push_back(0.0);
       wall_point_.push_back(V{});
-      wall_gap_.push_back(-std::numeric_limits<double>::infinity());  // (no certificate: always evaluated)
-      meshed = meshed || on_nodes(walls.piece(p).kind);
-      while (q < q_end && wall_piece_[q] < p) ++q;
-      if (q < q_end && wall_piece_[q] == p) {
+      wall_gap_.push_back(c.gap);
+      meshed = meshed || on_nodes(walls.piece(c.piece).kind);
+      least = std::min(least, c.gap);
+      while (q < q_end && wall_piece_[q] < c.piece) ++q;
+      if (q < q_end && wall_piece_[q] == c.piece && !(c.gap > 0.0)) {  // (clear of it: no history, as at a build)
         wall_hist_.back() = wall_hist_[q];
         wall_fn_.back() = wall_fn_[q];
         wall_point_.back() = wall_point_[q];
@@ -431,7 +511,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       }
       old->first = old->last;
       old->meshed = false;
-      old->min_gap = -std::numeric_limits<double>::infinity();
+      old->min_gap = -inf;
     }
     const auto last = static_cast<std::uint32_t>(wall_piece_.size());
     if (last == first) {
@@ -439,7 +519,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       continue;
     }
     patched_row_of_[i] = static_cast<std::int32_t>(patched_rows_.size());
-    patched_rows_.push_back({i, first, last, meshed, x, particles.radius[i]});
+    patched_rows_.push_back({i, first, last, meshed, now, r, meshed ? least : -inf});
   }
   ++stats_.patches;
 }
@@ -447,8 +527,8 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
 template <int Dim>
 bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) {
   const auto t0 = std::chrono::steady_clock::now();
-  const bool planned = plan_patch(particles, walls, patch_slots_);
-  if (planned) patch(particles, walls, patch_slots_);
+  const bool planned = plan_patch(particles, walls, patch_plan_);
+  if (planned) patch(particles, walls, patch_plan_);
   stats_.rebuild_seconds += seconds_since(t0);
   return planned;
 }

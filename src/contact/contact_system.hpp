@@ -73,10 +73,11 @@ struct ContactSettings {
   // longer end the lists' life for the many that barely move (ContactSystem, lists).
   double own_skin_factor = 2.0;
   // Patches (refresh() and step(); ContactSystem, lists): when only a few particles have used
-  // up their skins (those past kPatchFrom of it: at most max(4, n / 1000)), those few get
-  // lists of their own from where they are, and the others keep theirs; the next rebuild of
-  // all comes when the patched particles or their pairs would pass a share of the lists, the
-  // walls use up their part, or the radii grow. false: every used-up skin is a rebuild.
+  // up their skins (those past kPatchFrom of it: at most max(4, n / 400)), those few get
+  // lists of their own from where they are, and the others keep theirs; wall nodes past their
+  // skins get wider ones, and the particles near them rows of their own. The next rebuild of
+  // all comes when the patched particles, their pairs or rows would pass a share of the lists,
+  // the planes use up their part, or the radii grow. false: every used-up skin is a rebuild.
   bool patch_lists = true;
 };
 
@@ -324,13 +325,20 @@ class ContactSystem {
   /// The wall contacts of the rows [first, last) (of wall_rows_ or patched_rows_).
   void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, const WallRow* first, const WallRow* last,
                  PieceLoad<Dim>* loads, PassStats& st);
-  /// The particles whose lists a patch would give them now (ContactSettings::patch_lists), into
-  /// `slots`; false: the lists must be rebuilt (or nothing is used up).
-  bool plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, std::vector<std::uint32_t>& slots) const;
-  /// Gives the particles of `slots` lists of their own from where they are: their pairs not
-  /// listed yet appended after the rows (extra_begin_ on), their wall rows replaced by rows of
-  /// patched_rows_ (entries after the CSR's), their own skins and anchors new.
-  void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const std::vector<std::uint32_t>& slots);
+  /// What a patch does: the particles it gives lists of their own, the wall nodes whose own
+  /// skins it widens (each with its new skin).
+  struct PatchPlan {
+    std::vector<std::uint32_t> slots;
+    std::vector<std::pair<NodeId, double>> nodes;
+  };
+  /// The patch that would renew the lists now (ContactSettings::patch_lists), into `plan`;
+  /// false: the lists must be rebuilt (or nothing is used up).
+  bool plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, PatchPlan& plan) const;
+  /// Gives the particles of the plan lists of their own from where they are (their pairs not
+  /// listed yet appended after the rows, extra_begin_ on; their own skins and anchors new), and
+  /// the nodes their new skins; the wall rows of those particles and of every particle near a
+  /// widened node's pieces are replaced by rows of patched_rows_ (entries after the CSR's).
+  void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const PatchPlan& plan);
   /// plan_patch() and patch(), timed with the rebuilds; false: nothing patched.
   bool try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
@@ -397,7 +405,7 @@ class ContactSystem {
   std::vector<std::int32_t> patched_row_of_;  // per slot: its row in patched_rows_, -1: none
   std::vector<std::uint8_t> patched_;         // per slot: patched since the build
   std::vector<std::uint32_t> patched_slots_;  // those slots
-  std::vector<std::uint32_t> patch_slots_;    // try_patch()'s plan
+  PatchPlan patch_plan_;                      // try_patch()'s
 
   std::vector<V> pos_at_build_;
   std::vector<double> radius_at_build_;
