@@ -624,6 +624,51 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
       zmax = std::max(zmax, p[2]);
     }
   if (horizontal_radius(x) > rmax || x[2] < zmin || x[2] > zmax) return false;
+  // The winding number of the closed surface about x is the signed count of the faces a ray
+  // from x crosses (+1 leaving through an outward face, -1 entering), for a ray that passes
+  // through no edge or vertex: x is inside where it is not 0, as where the solid angle below
+  // is 4 pi (or more, folded). The ray goes out horizontally, away from the axis; only a face
+  // whose axial range holds x is tested (Moller-Trumbore). A crossing within roundoff of an
+  // edge, a vertex or x itself leaves it to the solid angle (one atan2 per face: the escape
+  // check's cost under WSA, where some 250 centres per output row come this far).
+  Vec3 ray = horizontal(x);
+  if (const double l = norm(ray); l > 0.0) ray = ray / l;
+  else ray = Vec3{{1.0, 0.0, 0.0}};
+  constexpr double kEdge = 1e-9;  // of the barycentric weights and the ray parameter, relative
+  int crossings = 0;
+  bool unsure = false;
+  for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) {
+    if (unsure) return;
+    if (std::min({a[2], b[2], c[2]}) > x[2] || std::max({a[2], b[2], c[2]}) < x[2]) return;
+    const Vec3 e1 = b - a, e2 = c - a;
+    const Vec3 pv = cross(ray, e2);
+    const double det = dot(e1, pv);  // -ray . (e1 x e2): < 0 where the ray leaves through the face
+    const Vec3 s = x - a;
+    const double scale = norm(e1) * norm(e2);
+    if (!(std::abs(det) > kEdge * scale)) {  // the ray (nearly) parallel to the face
+      if (std::abs(dot(cross(e1, e2), s)) <= kEdge * scale * (norm(s) + norm(e1) + norm(e2))) unsure = true;
+      return;  // off its plane: no crossing
+    }
+    const double inv = 1.0 / det;
+    const double u = dot(s, pv) * inv;
+    if (u < -kEdge || u > 1.0 + kEdge) return;
+    const Vec3 q = cross(s, e1);
+    const double v = dot(ray, q) * inv;
+    if (v < -kEdge || u + v > 1.0 + kEdge) return;
+    const double t = dot(e2, q) * inv;  // along the ray (unit): its distance from x
+    const double size = std::sqrt(scale);
+    if (t < -kEdge * size) return;  // behind x
+    if (t <= kEdge * size || u <= kEdge || v <= kEdge || u + v >= 1.0 - kEdge) {
+      unsure = true;  // through an edge or a vertex, or x on the face
+      return;
+    }
+    crossings += det < 0.0 ? 1 : -1;
+  });
+  if (!unsure) return crossings != 0;
+  return contains_by_solid_angle(w, x);
+}
+
+bool FlexibleMesh::contains_by_solid_angle(const Walls<3>& w, const Vec3& x) const {
   // Van Oosterom-Strackee solid angle of each outward face seen from x: 4 pi inside, 0 outside.
   double omega = 0.0;
   for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) {

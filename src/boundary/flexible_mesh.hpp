@@ -127,8 +127,11 @@ class FlexibleMesh final : public LateralBoundary<3> {
   /// Divergence theorem over the active triangles plus the two platen caps
   /// (fans over the vertex rings from their centroids).
   double enclosed_volume(const Walls<3>& w) const override;
-  /// Solid-angle (winding number) test over the same closed surface.
+  /// Winding number test over the same closed surface: the signed crossings of a ray, or,
+  /// where the ray passes within roundoff of an edge, contains_by_solid_angle().
   bool contains(const Walls<3>& w, const Vec3& x) const override;
+  /// The same by the solid angle of every face (one atan2 each).
+  bool contains_by_solid_angle(const Walls<3>& w, const Vec3& x) const;
   /// The least horizontal distance from the axis of the active triangles' edges (the closest
   /// point of a triangle's horizontal image to the axis lies on an edge, the axis being inside):
   /// nothing of the lateral surface is nearer the axis, so a point nearer lies inside.

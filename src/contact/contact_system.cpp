@@ -276,6 +276,7 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
   // (their pairs and rows run on one thread).
   plan.slots.clear();
   plan.nodes.clear();
+  plan.rows.clear();
   if (!settings_.patch_lists || periodic_.any() || lists_invalid(particles, walls)) return false;
   const std::size_t n = particles.size();
   // (At n / 1000 and n / 200, the 3D WSA preset rebuilt 18 times, 13 at these; no fewer at n / 200 and n / 50.)
@@ -311,7 +312,63 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
       plan.nodes.push_back({static_cast<NodeId>(k), wider});
     }
   }
-  return !plan.slots.empty() || !plan.nodes.empty();
+  if (plan.nodes.empty()) return !plan.slots.empty();
+  // The particles (not patched now) within r_i + s_i + s_p + m_p of a widened node's piece p
+  // (from their anchors, with its wider skin), whose rows do not hold it yet.
+  std::vector<double> skin(node_skin_);
+  std::vector<std::uint8_t> widened(skin.size(), 0);
+  for (const auto& [node, wider] : plan.nodes) skin[node] = wider, widened[node] = 1;
+  std::vector<std::uint8_t> taken(n, 0);
+  for (const std::uint32_t i : plan.slots) taken[i] = 1;
+  const double wide = particles.max_radius() + half;  // no reach_ is longer
+  for (PieceId p = 0; p < walls.piece_count(); ++p) {
+    const Piece<Dim>& pc = walls.piece(p);
+    if (!pc.active || !on_nodes(pc.kind)) continue;
+    bool touched = false;
+    double piece_skin = 0.0, moved = 0.0;
+    V lo = walls.node_position(pc.nodes[0]), hi = lo;
+    for (int k = 0; k < Dim; ++k) {
+      touched = touched || widened[pc.nodes[k]];
+      piece_skin = std::max(piece_skin, skin[pc.nodes[k]]);
+      moved = std::max(moved, walls.node_displacement(pc.nodes[k]));
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] = std::min(lo[d], walls.node_position(pc.nodes[k])[d]);
+        hi[d] = std::max(hi[d], walls.node_position(pc.nodes[k])[d]);
+      }
+    }
+    if (!touched) continue;
+    for (int d = 0; d < Dim; ++d) {
+      lo[d] -= wide + piece_skin + moved;
+      hi[d] += wide + piece_skin + moved;
+    }
+    auto consider = [&](std::uint32_t i) {
+      if (taken[i]) return;
+      const double reach = reach_[i] + piece_skin + moved;
+      if (!(closest_on_piece(walls, p, pos_at_build_[i]).distance2 < reach * reach)) return;
+      const auto [first, last] = wall_row_of(i);
+      if (std::binary_search(wall_piece_.begin() + first, wall_piece_.begin() + last, p)) return;  // (rows by piece)
+      taken[i] = 1;
+      plan.rows.push_back(i);
+    };
+    grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
+      if (patched_.empty() || !patched_[i]) consider(i);
+    });
+    for (const std::uint32_t i : patched_slots_) consider(i);
+  }
+  std::sort(plan.rows.begin(), plan.rows.end());
+  return patched_rows_.size() + plan.slots.size() + plan.rows.size() <= std::max<std::size_t>(16, n / 50);
+}
+
+template <int Dim>
+std::pair<std::uint32_t, std::uint32_t> ContactSystem<Dim>::wall_row_of(std::uint32_t i) const {
+  if (!patched_row_of_.empty() && patched_row_of_[i] >= 0) {
+    const WallRow& row = patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
+    return {row.first, row.last};
+  }
+  const auto it = std::lower_bound(wall_rows_.begin(), wall_rows_.end(), i,
+                                   [](const WallRow& w, std::uint32_t slot) { return w.slot < slot; });
+  if (it != wall_rows_.end() && it->slot == i) return {it->first, it->last};
+  return {0, 0};
 }
 
 template <int Dim>
@@ -409,38 +466,9 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
     }
     mesh.push_back(m);
   }
-  // The particles whose rows change: the patched ones, and any within reach of a piece of a
-  // widened node (found by their anchors).
+  // The particles whose rows change: the patched ones and the plan's.
   std::vector<std::uint32_t> rows = plan.slots;
-  if (!plan.nodes.empty()) {
-    std::vector<std::uint8_t> widened(walls.node_count(), 0);
-    for (const auto& nd : plan.nodes) widened[nd.first] = 1;
-    std::vector<std::uint8_t> taken(n, 0);
-    for (const std::uint32_t i : rows) taken[i] = 1;
-    auto take = [&](std::uint32_t i) {
-      if (!taken[i]) {
-        taken[i] = 1;
-        rows.push_back(i);
-      }
-    };
-    for (const MeshBox& m : mesh) {
-      const Piece<Dim>& pc = walls.piece(m.piece);
-      bool touched = false;
-      for (int k = 0; k < Dim; ++k) touched = touched || widened[pc.nodes[k]];
-      if (!touched) continue;
-      const double reach = wide + m.skin + m.moved;
-      V lo = m.lo, hi = m.hi;
-      for (int d = 0; d < Dim; ++d) {
-        lo[d] -= reach;
-        hi[d] += reach;
-      }
-      grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
-        if (!patched_[i]) take(i);
-      });
-      for (const std::uint32_t i : patched_slots_) take(i);
-    }
-    std::sort(rows.begin() + static_cast<std::ptrdiff_t>(plan.slots.size()), rows.end());
-  }
+  rows.insert(rows.end(), plan.rows.begin(), plan.rows.end());
   const double inf = std::numeric_limits<double>::infinity();
   struct Near {
     PieceId piece;

@@ -330,15 +330,18 @@ class ContactSystem {
   struct PatchPlan {
     std::vector<std::uint32_t> slots;
     std::vector<std::pair<NodeId, double>> nodes;
+    std::vector<std::uint32_t> rows;  // the others whose wall rows gain a piece of a widened node
   };
   /// The patch that would renew the lists now (ContactSettings::patch_lists), into `plan`;
   /// false: the lists must be rebuilt (or nothing is used up).
   bool plan_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, PatchPlan& plan) const;
   /// Gives the particles of the plan lists of their own from where they are (their pairs not
   /// listed yet appended after the rows, extra_begin_ on; their own skins and anchors new), and
-  /// the nodes their new skins; the wall rows of those particles and of every particle near a
-  /// widened node's pieces are replaced by rows of patched_rows_ (entries after the CSR's).
+  /// the nodes their new skins; the wall rows of those particles and of the plan's rows are
+  /// replaced by rows of patched_rows_ (entries after the CSR's).
   void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const PatchPlan& plan);
+  /// The entries [first, last) of slot i's wall row (its patched row, or the build's; empty: none).
+  std::pair<std::uint32_t, std::uint32_t> wall_row_of(std::uint32_t i) const;
   /// plan_patch() and patch(), timed with the rebuilds; false: nothing patched.
   bool try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...

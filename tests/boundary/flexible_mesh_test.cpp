@@ -608,6 +608,53 @@ TEST(FlexibleMesh, InnerRadiusIsTheRingChordsDistanceAndEveryPointWithinIsContai
   EXPECT_FALSE(rig.mesh.contains(rig.walls, Vec3{{1.001 * want * std::cos(mid), 1.001 * want * std::sin(mid), 0.3}}));
 }
 
+// The ray's crossings decide inside and outside as the solid angle does, on a rough membrane
+// (every node moved radially and axially at random, one pulled far in, one pushed far out so
+// that its triangles fold) and for points anywhere around it, some at the nodes' heights and
+// angles exactly (rays through edges and vertices: the solid angle decides those). Fails with
+// a crossing counted with the wrong sign, or a face whose axial range is misjudged.
+TEST(FlexibleMesh, RayCrossingsContainWhatTheSolidAngleContains) {
+  Rig rig(paper_spec());
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double h = kH / 15.0;
+  for (int k = 1; k < 15; ++k)
+    for (int j = 0; j < 30; ++j) {
+      const NodeId n = rig.mesh.node(k, j);
+      Vec3 x = rig.walls.node_position(n);
+      const double f = 1.0 + 0.3 * (u(rng) - 0.5);
+      x[0] *= f;
+      x[1] *= f;
+      x[2] += 0.3 * h * (u(rng) - 0.5);
+      rig.walls.set_node_position(n, x);
+    }
+  {
+    Vec3 x = rig.walls.node_position(rig.mesh.node(7, 3));
+    x[0] *= 0.4, x[1] *= 0.4;
+    rig.walls.set_node_position(rig.mesh.node(7, 3), x);
+    Vec3 y = rig.walls.node_position(rig.mesh.node(9, 20));
+    y[0] *= 1.6, y[1] *= 1.6, y[2] += 0.9 * h;
+    rig.walls.set_node_position(rig.mesh.node(9, 20), y);
+  }
+  std::size_t inside = 0, outside = 0;
+  for (int k = 0; k < 4000; ++k) {
+    Vec3 x;
+    if (k % 4 == 3) {  // a node's height and angle, nearer or farther
+      const Vec3 n = rig.walls.node_position(rig.mesh.node(1 + k % 14, k % 30));
+      x = (0.5 + u(rng)) * n;
+      x[2] = n[2];
+    } else {
+      const double r = 1.5 * kR * std::sqrt(u(rng)), a = 2 * kPi * u(rng);
+      x = Vec3{{r * std::cos(a), r * std::sin(a), kH * (1.2 * u(rng) - 0.1)}};
+    }
+    const bool by_ray = rig.mesh.contains(rig.walls, x);
+    ASSERT_EQ(by_ray, rig.mesh.contains_by_solid_angle(rig.walls, x)) << x[0] << " " << x[1] << " " << x[2];
+    (by_ray ? inside : outside) += 1;
+  }
+  EXPECT_GT(inside, 1000u);
+  EXPECT_GT(outside, 1000u);
+}
+
 TEST(FlexibleMesh, InnerRadiiByAngleAreLoweredOnlyAroundAPulledNodeAndEveryPointWithinIsContained) {
   // WSA's case: one node at mid-height pulled in to 0.6 R. By height alone, its heights' bins
   // fall to about 0.6 R all round; by height and angle, only the sectors around it do.
