@@ -553,12 +553,40 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
 }
 
 template <int Dim>
-bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls) {
+bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
   const auto t0 = std::chrono::steady_clock::now();
   const bool planned = plan_patch(particles, walls, patch_plan_);
-  if (planned) patch(particles, walls, patch_plan_);
+  if (planned) {
+    patch(particles, walls, patch_plan_);
+    recertify(particles, walls);
+  }
   stats_.rebuild_seconds += seconds_since(t0);
   return planned;
+}
+
+template <int Dim>
+void ContactSystem<Dim>::recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
+  // As at a build (rebuild()): an entry clear of its piece now does not touch in the next pass,
+  // which would clear its history: cleared here, so that a row skipped whole holds none.
+  for (auto* rows : {&wall_rows_, &patched_rows_})
+    for (WallRow& row : *rows) {
+      if (!row.meshed || row.first == row.last) continue;
+      row.x0 = particles.position[row.slot];
+      row.r0 = particles.radius[row.slot];
+      double least = std::numeric_limits<double>::infinity();
+      for (std::uint32_t e = row.first; e < row.last; ++e) {
+        if (on_nodes(walls.piece(wall_piece_[e]).kind)) {
+          wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
+          if (wall_gap_[e] > 0.0) {
+            wall_hist_[e] = ContactHistory<Dim>{};
+            wall_fn_[e] = 0.0;
+          }
+        }
+        least = std::min(least, wall_gap_[e]);
+      }
+      row.min_gap = least;
+    }
+  walls.reset_certificates();
 }
 
 template <int Dim>
@@ -1921,6 +1949,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   // certificate skips 47% of the mesh entries with it, 35% with the whole boundary's).
   const std::span<const double> piece_motion = W.piece_motion();
   const double* piece_moved = piece_motion.empty() ? nullptr : piece_motion.data();
+  // The motion of the pieces that moved most since the gaps were found: of the mesh's nodes
+  // (the only rows skipped whole are the mesh's); not known, max_motion() while the gaps are the
+  // build's, none after a patch found them again (recertify).
+  const double inf = std::numeric_limits<double>::infinity();
+  const double moved_most = piece_moved ? W.mesh_motion() : W.certificates_reset() ? inf : W.max_motion();
   constexpr double kClear = 1e-9;  // a barycentric weight this far from zero is clear of roundoff
   for (const WallRow* it = first; it != last; ++it) {
     const std::size_t i = it->slot;
@@ -1973,7 +2006,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // most, touches nothing: skipped whole (a quarter of the rows of a membrane; its entries'
     // histories were cleared at the build and stay so).
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
-    if (const double g = it->min_gap - slack - W.max_motion(); g > 0.0 && g * g > moved2) continue;
+    if (const double g = it->min_gap - slack - moved_most; g > 0.0 && g * g > moved2) continue;
     cand.clear();
     faces_now.clear();
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
@@ -2049,7 +2082,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         __builtin_prefetch(ahead + 64);
         __builtin_prefetch(&W.piece(pa));
       }
-      if (const double g = wall_gap_[e] - slack - (piece_moved ? piece_moved[p] : W.max_motion());
+      if (const double g = wall_gap_[e] - slack - (piece_moved ? piece_moved[p] : moved_most);
           g > 0.0 && g * g > moved2) {
         clear(e);
         continue;

@@ -342,8 +342,13 @@ class ContactSystem {
   void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const PatchPlan& plan);
   /// The entries [first, last) of slot i's wall row (its patched row, or the build's; empty: none).
   std::pair<std::uint32_t, std::uint32_t> wall_row_of(std::uint32_t i) const;
-  /// plan_patch() and patch(), timed with the rebuilds; false: nothing patched.
-  bool try_patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls);
+  /// plan_patch(), patch() and recertify(), timed with the rebuilds; false: nothing patched.
+  bool try_patch(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// The mesh entries' gaps and the meshed rows' least found again from where the particles and
+  /// the pieces are now (Walls::reset_certificates): after a patch, as a long life of the lists
+  /// would otherwise leave the certificate of wall_rows (gaps less the motion since the build)
+  /// skipping less and less.
+  void recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
   /// face_ for this pass: the plane of every active triangle (3D).

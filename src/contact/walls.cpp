@@ -100,6 +100,8 @@ void Walls<Dim>::reset_motion() {
   cylinder_ref_.resize(cylinders_.size());
   for (std::size_t k = 0; k < cylinders_.size(); ++k) cylinder_ref_[k] = cylinders_[k].radius;
   node_ref_ = node_pos_;
+  node_cert_ref_ = node_pos_;
+  cert_own_ref_ = false;
   node_disp_.assign(node_pos_.size(), 0.0);
   piece_motion_fresh_ = false;
 }
@@ -107,13 +109,23 @@ void Walls<Dim>::reset_motion() {
 template <int Dim>
 void Walls<Dim>::refresh_piece_motion() {
   if (piece_motion_fresh_ || node_disp_.size() != node_pos_.size()) return;
+  // The nodes' displacements from the certificates' reference: node_disp_ where that is the
+  // skin's (no reset_certificates() since reset_motion()).
+  const bool own_ref = cert_own_ref_ && node_cert_ref_.size() == node_pos_.size();
+  if (own_ref) {
+    cert_disp_.resize(node_pos_.size());
+    for (std::size_t n = 0; n < node_pos_.size(); ++n) cert_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_cert_ref_[n]));
+  }
+  const std::vector<double>& disp = own_ref ? cert_disp_ : node_disp_;
+  mesh_motion_ = 0.0;
+  for (const double d : disp) mesh_motion_ = std::max(mesh_motion_, d);
   piece_motion_.resize(pieces_.size());
   for (std::size_t p = 0; p < pieces_.size(); ++p) {
     const Piece<Dim>& pc = pieces_[p];
     double m = max_motion_;
     if (on_nodes(pc.kind)) {
-      m = node_disp_[pc.nodes[0]];
-      for (int k = 1; k < Dim; ++k) m = std::max(m, node_disp_[pc.nodes[k]]);
+      m = disp[pc.nodes[0]];
+      for (int k = 1; k < Dim; ++k) m = std::max(m, disp[pc.nodes[k]]);
     }
     piece_motion_[p] = m;
   }

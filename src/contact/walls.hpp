@@ -129,10 +129,25 @@ class Walls {
   /// max_motion(). A mesh whose nodes move unevenly (WSA) gets a much tighter bound per piece
   /// than the whole boundary's. Empty when not known: until refresh_piece_motion() after the
   /// walls last moved (the caller then takes max_motion()).
+  /// Segments and triangles: since the last reset_certificates() (or reset_motion()).
   std::span<const double> piece_motion() const {
     return piece_motion_fresh_ ? std::span<const double>(piece_motion_) : std::span<const double>{};
   }
+  /// The largest of the nodes' displacements since the last reset_certificates(): a bound for
+  /// every segment and triangle (fresh with piece_motion()).
+  double mesh_motion() const { return mesh_motion_; }
   void refresh_piece_motion();
+  /// From now on piece_motion() and mesh_motion() count the nodes' displacements from here (the
+  /// contact lists' certificates, when their gaps were found again; the skin's motion,
+  /// max_motion() and node_displacements(), still counts from reset_motion()).
+  void reset_certificates() {
+    node_cert_ref_ = node_pos_;
+    cert_own_ref_ = true;
+    piece_motion_fresh_ = false;
+  }
+  /// Whether reset_certificates() was called since reset_motion() (max_motion() then bounds
+  /// no piece's motion since the certificates' reference).
+  bool certificates_reset() const { return cert_own_ref_; }
   /// The part of max_motion() that is the planes' and cylinders' (nodes apart).
   double rigid_motion() const { return rigid_motion_; }
   /// Each node's displacement since the last reset_motion(), by id (kept by advance() and
@@ -185,7 +200,13 @@ class Walls {
   // recomputes the first from node_ref_, and the second is refreshed before it is read).
   std::vector<double> node_disp_;
   std::vector<double> piece_motion_;
+  double mesh_motion_ = 0.0;
   bool piece_motion_fresh_ = false;
+  // Where the nodes were at the last reset_certificates() (or reset_motion(); not checkpointed:
+  // a resumed run rebuilds, and so resets it, first thing).
+  std::vector<V> node_cert_ref_;
+  std::vector<double> cert_disp_;  // refresh_piece_motion()'s scratch
+  bool cert_own_ref_ = false;
 };
 
 extern template class Walls<2>;
