@@ -325,28 +325,21 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
     const Piece<Dim>& pc = walls.piece(p);
     if (!pc.active || !on_nodes(pc.kind)) continue;
     bool touched = false;
-    double piece_skin = 0.0, moved = 0.0;
-    V lo = walls.node_position(pc.nodes[0]), hi = lo;
-    for (int k = 0; k < Dim; ++k) {
-      touched = touched || widened[pc.nodes[k]];
-      piece_skin = std::max(piece_skin, skin[pc.nodes[k]]);
-      moved = std::max(moved, walls.node_displacement(pc.nodes[k]));
-      for (int d = 0; d < Dim; ++d) {
-        lo[d] = std::min(lo[d], walls.node_position(pc.nodes[k])[d]);
-        hi[d] = std::max(hi[d], walls.node_position(pc.nodes[k])[d]);
-      }
-    }
+    for (int k = 0; k < Dim; ++k) touched = touched || widened[pc.nodes[k]];
     if (!touched) continue;
+    const MeshBox b = mesh_box(walls, p, skin);
+    V lo = b.lo, hi = b.hi;
     for (int d = 0; d < Dim; ++d) {
-      lo[d] -= wide + piece_skin + moved;
-      hi[d] += wide + piece_skin + moved;
+      lo[d] -= wide + b.skin + b.moved;
+      hi[d] += wide + b.skin + b.moved;
     }
     auto consider = [&](std::uint32_t i) {
       if (taken[i]) return;
-      const double reach = reach_[i] + piece_skin + moved;
+      const double reach = reach_[i] + b.skin + b.moved;
       if (!(closest_on_piece(walls, p, pos_at_build_[i]).distance2 < reach * reach)) return;
-      const auto [first, last] = wall_row_of(i);
-      if (std::binary_search(wall_piece_.begin() + first, wall_piece_.begin() + last, p)) return;  // (rows by piece)
+      if (const WallRow* row = row_of(i);
+          row && std::binary_search(wall_piece_.begin() + row->first, wall_piece_.begin() + row->last, p))
+        return;  // (rows by piece)
       taken[i] = 1;
       plan.rows.push_back(i);
     };
@@ -360,15 +353,27 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
 }
 
 template <int Dim>
-std::pair<std::uint32_t, std::uint32_t> ContactSystem<Dim>::wall_row_of(std::uint32_t i) const {
-  if (!patched_row_of_.empty() && patched_row_of_[i] >= 0) {
-    const WallRow& row = patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
-    return {row.first, row.last};
-  }
+const typename ContactSystem<Dim>::WallRow* ContactSystem<Dim>::row_of(std::uint32_t i) const {
+  if (!patched_row_of_.empty() && patched_row_of_[i] >= 0) return &patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
   const auto it = std::lower_bound(wall_rows_.begin(), wall_rows_.end(), i,
                                    [](const WallRow& w, std::uint32_t slot) { return w.slot < slot; });
-  if (it != wall_rows_.end() && it->slot == i) return {it->first, it->last};
-  return {0, 0};
+  return it != wall_rows_.end() && it->slot == i ? &*it : nullptr;
+}
+
+template <int Dim>
+typename ContactSystem<Dim>::MeshBox ContactSystem<Dim>::mesh_box(const Walls<Dim>& walls, PieceId p,
+                                                                  const std::vector<double>& skins) {
+  const Piece<Dim>& pc = walls.piece(p);
+  MeshBox m{p, walls.node_position(pc.nodes[0]), walls.node_position(pc.nodes[0]), 0.0, 0.0};
+  for (int k = 0; k < Dim; ++k) {
+    m.skin = std::max(m.skin, skins[pc.nodes[k]]);
+    m.moved = std::max(m.moved, walls.node_displacement(pc.nodes[k]));
+    for (int d = 0; d < Dim; ++d) {
+      m.lo[d] = std::min(m.lo[d], walls.node_position(pc.nodes[k])[d]);
+      m.hi[d] = std::max(m.hi[d], walls.node_position(pc.nodes[k])[d]);
+    }
+  }
+  return m;
 }
 
 template <int Dim>
@@ -403,12 +408,11 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
   const auto key_of = [&](std::uint32_t a, std::uint32_t b) {
     return PairIds{std::min(particles.id[a], particles.id[b]), std::max(particles.id[a], particles.id[b])};
   };
-  const auto by_key = [](const auto& x, const PairIds& k) { return x.first < k; };
   auto listed = [&](std::uint32_t a, std::uint32_t b) {  // slots a < b
     const auto row_first = pair_jid_.begin() + pair_start_[a], row_last = pair_jid_.begin() + pair_start_[a + 1];
     if (std::binary_search(row_first, row_last, particles.id[b])) return true;  // (rows by partner id)
     const PairIds key = key_of(a, b);
-    const auto it = std::lower_bound(extra_index_.begin(), extra_index_.end(), key, by_key);
+    const auto it = extra_at(extra_index_, key);
     return it != extra_index_.end() && it->first == key;
   };
   auto consider = [&](std::uint32_t i, std::uint32_t j) {
@@ -418,8 +422,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
     const std::uint32_t a = std::min(i, j), b = std::max(i, j);
     if (listed(a, b)) return;
     const PairIds key = key_of(a, b);
-    extra_index_.insert(std::lower_bound(extra_index_.begin(), extra_index_.end(), key, by_key),
-                        {key, static_cast<std::uint32_t>(pair_j_.size())});
+    extra_index_.insert(extra_at(extra_index_, key), {key, static_cast<std::uint32_t>(pair_j_.size())});
     pair_i_.push_back(a);
     pair_j_.push_back(b);
     pair_jid_.push_back(particles.id[b]);
@@ -442,54 +445,30 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
   }
   // (3) Wall rows, from each one's anchor: every active piece within r_i + s_i + s_p of it, the
   // piece's motion since the build added (the rule of a build, for the piece where it was
-  // then). The gaps (the certificate of wall_rows) from where the particle is, less the same
-  // motion: an entry with a gap does not touch now, and its history goes, as at a build (so a
-  // row skipped whole holds none). The mesh pieces' boxes, skins and motions once.
+  // then). Their gaps are left to recertify(), which follows (and clears the histories of
+  // entries clear of their pieces). The mesh pieces' boxes, skins and motions once.
   const double rigid = walls.rigid_motion();
-  struct MeshBox {
-    PieceId piece;
-    V lo, hi;
-    double skin, moved;
-  };
   std::vector<MeshBox> mesh;
-  for (PieceId p = 0; p < walls.piece_count(); ++p) {
-    const Piece<Dim>& pc = walls.piece(p);
-    if (!pc.active || !on_nodes(pc.kind)) continue;
-    MeshBox m{p, walls.node_position(pc.nodes[0]), walls.node_position(pc.nodes[0]), 0.0, 0.0};
-    for (int k = 0; k < Dim; ++k) {
-      m.skin = std::max(m.skin, node_skin_[pc.nodes[k]]);
-      m.moved = std::max(m.moved, walls.node_displacement(pc.nodes[k]));
-      for (int d = 0; d < Dim; ++d) {
-        m.lo[d] = std::min(m.lo[d], walls.node_position(pc.nodes[k])[d]);
-        m.hi[d] = std::max(m.hi[d], walls.node_position(pc.nodes[k])[d]);
-      }
-    }
-    mesh.push_back(m);
-  }
+  for (PieceId p = 0; p < walls.piece_count(); ++p)
+    if (walls.piece(p).active && on_nodes(walls.piece(p).kind)) mesh.push_back(mesh_box(walls, p, node_skin_));
   // The particles whose rows change: the patched ones and the plan's.
   std::vector<std::uint32_t> rows = plan.slots;
   rows.insert(rows.end(), plan.rows.begin(), plan.rows.end());
   const double inf = std::numeric_limits<double>::infinity();
-  struct Near {
-    PieceId piece;
-    double gap;
-  };
-  std::vector<Near> near;
+  std::vector<PieceId> near;
   for (const std::uint32_t i : rows) {
     const V x = pos_at_build_[i];
-    const V& now = particles.position[i];  // (x itself for a patched particle)
-    const double r = particles.radius[i];
     near.clear();
     std::size_t m = 0;
     for (PieceId p = 0; p < walls.piece_count(); ++p) {
       const Piece<Dim>& pc = walls.piece(p);
       if (!pc.active) continue;
       if (pc.kind == PieceKind::Plane) {
-        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p, -inf});
+        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
         continue;
       }
       if (pc.kind == PieceKind::Cylinder) {
-        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p, -inf});
+        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
         continue;
       }
       while (mesh[m].piece != p) ++m;  // (the boxes in piece order)
@@ -498,35 +477,22 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       bool apart = false;
       for (int d = 0; d < Dim; ++d) apart = apart || x[d] < b.lo[d] - reach || x[d] > b.hi[d] + reach;
       if (apart) continue;
-      if (const double d2 = closest_on_piece(walls, p, x).distance2; d2 < reach * reach) {
-        const double d2_now = now == x ? d2 : closest_on_piece(walls, p, now).distance2;
-        near.push_back({p, std::sqrt(d2_now) - r - b.moved});
-      }
+      if (closest_on_piece(walls, p, x).distance2 < reach * reach) near.push_back(p);
     }
-    // The particle's row: of its last patch, or of the build.
-    WallRow* old = nullptr;
-    if (patched_row_of_[i] >= 0) {
-      old = &patched_rows_[static_cast<std::size_t>(patched_row_of_[i])];
-    } else {
-      const auto it = std::lower_bound(wall_rows_.begin(), wall_rows_.end(), i,
-                                       [](const WallRow& w, std::uint32_t slot) { return w.slot < slot; });
-      if (it != wall_rows_.end() && it->slot == i) old = &*it;
-    }
+    WallRow* old = row_of(i);  // of its last patch, or of the build
     const auto first = static_cast<std::uint32_t>(wall_piece_.size());
     bool meshed = false;
-    double least = inf;
     std::uint32_t q = old ? old->first : 0;
     const std::uint32_t q_end = old ? old->last : 0;
-    for (const Near& c : near) {  // (ascending pieces, as the old row's)
-      wall_piece_.push_back(c.piece);
+    for (const PieceId p : near) {  // (ascending pieces, as the old row's)
+      wall_piece_.push_back(p);
       wall_hist_.push_back(ContactHistory<Dim>{});
       wall_fn_.push_back(0.0);
       wall_point_.push_back(V{});
-      wall_gap_.push_back(c.gap);
-      meshed = meshed || on_nodes(walls.piece(c.piece).kind);
-      least = std::min(least, c.gap);
-      while (q < q_end && wall_piece_[q] < c.piece) ++q;
-      if (q < q_end && wall_piece_[q] == c.piece && !(c.gap > 0.0)) {  // (clear of it: no history, as at a build)
+      wall_gap_.push_back(-inf);
+      meshed = meshed || on_nodes(walls.piece(p).kind);
+      while (q < q_end && wall_piece_[q] < p) ++q;
+      if (q < q_end && wall_piece_[q] == p) {
         wall_hist_.back() = wall_hist_[q];
         wall_fn_.back() = wall_fn_[q];
         wall_point_.back() = wall_point_[q];
@@ -547,7 +513,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       continue;
     }
     patched_row_of_[i] = static_cast<std::int32_t>(patched_rows_.size());
-    patched_rows_.push_back({i, first, last, meshed, now, r, meshed ? least : -inf});
+    patched_rows_.push_back({i, first, last, meshed, particles.position[i], particles.radius[i]});
   }
   ++stats_.patches;
 }
@@ -566,27 +532,32 @@ bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, Walls<Di
 
 template <int Dim>
 void ContactSystem<Dim>::recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
-  // As at a build (rebuild()): an entry clear of its piece now does not touch in the next pass,
-  // which would clear its history: cleared here, so that a row skipped whole holds none.
   for (auto* rows : {&wall_rows_, &patched_rows_})
     for (WallRow& row : *rows) {
       if (!row.meshed || row.first == row.last) continue;
       row.x0 = particles.position[row.slot];
       row.r0 = particles.radius[row.slot];
-      double least = std::numeric_limits<double>::infinity();
-      for (std::uint32_t e = row.first; e < row.last; ++e) {
-        if (on_nodes(walls.piece(wall_piece_[e]).kind)) {
-          wall_gap_[e] = std::sqrt(closest_on_piece(walls, wall_piece_[e], row.x0).distance2) - row.r0;
-          if (wall_gap_[e] > 0.0) {
-            wall_hist_[e] = ContactHistory<Dim>{};
-            wall_fn_[e] = 0.0;
-          }
-        }
-        least = std::min(least, wall_gap_[e]);
-      }
-      row.min_gap = least;
+      certify(row, walls, [&](std::uint32_t e) { return closest_on_piece(walls, wall_piece_[e], row.x0).distance2; });
     }
   walls.reset_certificates();
+}
+
+template <int Dim>
+template <class Distance2>
+void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2) {
+  // An entry clear of its piece (a gap > 0) does not touch in the next pass, which would clear
+  // its history: cleared here, so that a row skipped whole holds none (the same bits). Only
+  // mesh entries have a gap; the others keep -inf.
+  double least = std::numeric_limits<double>::infinity();
+  for (std::uint32_t e = row.first; e < row.last; ++e) {
+    if (on_nodes(walls.piece(wall_piece_[e]).kind)) wall_gap_[e] = std::sqrt(distance2(e)) - row.r0;
+    if (wall_gap_[e] > 0.0) {
+      wall_hist_[e] = ContactHistory<Dim>{};
+      wall_fn_[e] = 0.0;
+    }
+    least = std::min(least, wall_gap_[e]);
+  }
+  row.min_gap = least;
 }
 
 template <int Dim>
@@ -932,7 +903,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   // Per row: sorted by partner id, then the history of the old row (a merge: both sorted).
   // The rows cover every entry, and each row writes each of its entries' history once: the old
   // one or none (in parallel, not a serial assign; cleared first and then copied over, the
-  // history's 56 bytes per pair were written twice: 3D WSA preset, rebuild -N%).
+  // history's 56 bytes per pair were written twice: with the sort below, 3D WSA preset, 38
+  // rebuilds 0.370 -> 0.356 s).
   auto one_row = [&](std::size_t k) {
     const std::uint32_t b = pair_start_[k], e_end = pair_start_[k + 1];
     if (b == e_end) return;
@@ -1008,8 +980,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       // A pair a patch appended: seen from its owner then (the same partner: the same way round).
       const ParticleId jid = pair_jid_[e];
       const PairIds key{std::min(id_k, jid), std::max(id_k, jid)};
-      const auto it = std::lower_bound(old.extra_index.begin(), old.extra_index.end(), key,
-                                       [](const auto& a, const PairIds& b) { return a.first < b; });
+      const auto it = extra_at(old.extra_index, key);
       if (it == old.extra_index.end() || it->first != key) continue;
       const std::uint32_t r = it->second;
       const double sign = old_pair_jid[r] == jid ? 1.0 : -1.0;
@@ -1133,24 +1104,10 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
     }
   }
 
-  // The mesh entries' gaps and each meshed row's least (after the histories came over). An entry
-  // clear of its piece at the build does not touch in the next pass, which would clear its
-  // history: cleared here, so that a row wall_rows skips whole (WallRow::min_gap) holds none
-  // (the same bits). Only mesh entries have a gap; the others keep -inf.
-  for (WallRow& row : wall_rows_) {
-    if (!row.meshed) continue;
-    double least = std::numeric_limits<double>::infinity();
-    for (std::uint32_t e = row.first; e < row.last; ++e) {
-      if (on_nodes(walls.piece(wall_piece_[e]).kind))
-        wall_gap_[e] = std::sqrt(near_rows_[e].distance2) - row.r0;  // (row.x0: the centre the search saw)
-      if (wall_gap_[e] > 0.0) {
-        wall_hist_[e] = ContactHistory<Dim>{};
-        wall_fn_[e] = 0.0;
-      }
-      least = std::min(least, wall_gap_[e]);
-    }
-    row.min_gap = least;
-  }
+  // The mesh entries' gaps and each meshed row's least (after the histories came over), from the
+  // distances the search found (row.x0: the centre it saw).
+  for (WallRow& row : wall_rows_)
+    if (row.meshed) certify(row, walls, [&](std::uint32_t e) { return near_rows_[e].distance2; });
   row_id_ = particles.id;
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
@@ -1944,8 +1901,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   };
 
   const std::uint32_t e_last = last[-1].last - 1;  // the call's last entry (a row emptied by a patch keeps its last)
-  // How far each piece can have moved since the build: its nodes' largest displacement, or
-  // the whole boundary's when that is not known (WSA's nodes move unevenly: there the
+  // How far each piece can have moved since its gaps were found (the build, or the last patch:
+  // recertify): its nodes' largest displacement, or the whole boundary's when that is not known (WSA's nodes move unevenly: there the
   // certificate skips 47% of the mesh entries with it, 35% with the whole boundary's).
   const std::span<const double> piece_motion = W.piece_motion();
   const double* piece_moved = piece_motion.empty() ? nullptr : piece_motion.data();
@@ -2004,7 +1961,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // roundoff of the distances: an entry with a larger gap does not touch, and nothing else of
     // it is read. A row whose least gap is larger, with the motion of the walls that moved
     // most, touches nothing: skipped whole (a quarter of the rows of a membrane; its entries'
-    // histories were cleared at the build and stay so).
+    // histories were cleared when the gaps were found, certify(), and stay so).
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
     if (const double g = it->min_gap - slack - moved_most; g > 0.0 && g * g > moved2) continue;
     cand.clear();

@@ -30,7 +30,9 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <algorithm>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "contact/cell_grid.hpp"
@@ -340,8 +342,17 @@ class ContactSystem {
   /// the nodes their new skins; the wall rows of those particles and of the plan's rows are
   /// replaced by rows of patched_rows_ (entries after the CSR's).
   void patch(const ParticleStore<Dim>& particles, const Walls<Dim>& walls, const PatchPlan& plan);
-  /// The entries [first, last) of slot i's wall row (its patched row, or the build's; empty: none).
-  std::pair<std::uint32_t, std::uint32_t> wall_row_of(std::uint32_t i) const;
+  /// Slot i's wall row: its patched row, or the build's (nullptr: none).
+  const WallRow* row_of(std::uint32_t i) const;
+  WallRow* row_of(std::uint32_t i) { return const_cast<WallRow*>(std::as_const(*this).row_of(i)); }
+  /// A mesh piece's box, skin (the largest of its nodes' in `skins`, by node id) and motion since
+  /// the build (its nodes' largest displacement): what a patch's searches read.
+  struct MeshBox {
+    PieceId piece;
+    V lo, hi;
+    double skin, moved;
+  };
+  static MeshBox mesh_box(const Walls<Dim>& walls, PieceId p, const std::vector<double>& skins);
   /// plan_patch(), patch() and recertify(), timed with the rebuilds; false: nothing patched.
   bool try_patch(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
   /// The mesh entries' gaps and the meshed rows' least found again from where the particles and
@@ -349,6 +360,10 @@ class ContactSystem {
   /// would otherwise leave the certificate of wall_rows (gaps less the motion since the build)
   /// skipping less and less.
   void recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
+  /// A meshed row's gaps from each entry's squared centre-piece distance distance2(e) (the
+  /// centre row.x0, the radius row.r0), its least, and the histories of entries clear of their pieces.
+  template <class Distance2>
+  void certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
   /// face_ for this pass: the plane of every active triangle (3D).
@@ -408,7 +423,12 @@ class ContactSystem {
   // evaluates both after the rows, on one thread.
   std::uint32_t extra_begin_ = 0;
   using PairIds = std::pair<ParticleId, ParticleId>;  // (lower identity, higher)
-  std::vector<std::pair<PairIds, std::uint32_t>> extra_index_;  // sorted: the appended pairs' entries
+  using ExtraIndex = std::vector<std::pair<PairIds, std::uint32_t>>;  // sorted: the appended pairs' entries
+  ExtraIndex extra_index_;
+  /// Where `key` is, or would go, in an ExtraIndex.
+  static ExtraIndex::const_iterator extra_at(const ExtraIndex& index, const PairIds& key) {
+    return std::lower_bound(index.begin(), index.end(), key, [](const auto& x, const PairIds& k) { return x.first < k; });
+  }
   std::vector<WallRow> patched_rows_;
   std::vector<std::int32_t> patched_row_of_;  // per slot: its row in patched_rows_, -1: none
   std::vector<std::uint8_t> patched_;         // per slot: patched since the build
@@ -439,7 +459,7 @@ class ContactSystem {
     std::vector<ContactHistory<Dim>> wall_hist;
     std::vector<double> pair_fn, wall_fn;
     std::vector<V> wall_point;
-    std::vector<std::pair<PairIds, std::uint32_t>> extra_index;  // the patches' (see extra_begin_)
+    ExtraIndex extra_index;  // the patches' (see extra_begin_)
     std::vector<WallRow> patched_rows;
     std::vector<std::int32_t> patched_row_of;
   };
