@@ -107,7 +107,6 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_vel_.assign(n_tris, 0.0);
   m.tri_push_.assign(n_tris, Vec3{});
   m.tri_stiff_.assign(n_tris, 0.0);
-  m.tri_heron_.assign(n_tris, 0.0);
 
   // Eq. 21 normals must point outward (Eq. 10/22 only a check).
   for (std::size_t t = 0; t < n_tris; ++t) {
@@ -160,51 +159,6 @@ double FlexibleMesh::ring_pressure(const Walls<3>& w, int k) const {
 }
 
 template <class T>
-void FlexibleMesh::triangle_lanes(const Walls<3>& walls, std::size_t t, bool heron) {
-  // Each lane the operations of the Vec3 expressions in the comments, in their order.
-  constexpr int L = simd::lanes<T>;
-  using P = std::array<T, 3>;
-  auto corner = [&](int k) {
-    P x;
-    for (int d = 0; d < 3; ++d)
-      x[static_cast<std::size_t>(d)] = simd::make<T>([&](int l) {
-        return walls.node_position(nodes_[tri_nodes_[t + static_cast<std::size_t>(l)][static_cast<std::size_t>(k)]])[d];
-      });
-    return x;
-  };
-  const auto minus = [](const P& u, const P& v) { return P{u[0] - v[0], u[1] - v[1], u[2] - v[2]}; };
-  const auto length = [](const P& u) { return simd::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]); };  // norm
-  const P a = corner(0), b = corner(1), c = corner(2);
-  const P u = minus(b, a), v = minus(c, a);
-  const P cr{u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};  // cross(b - a, c - a)
-  const T len = length(cr);
-  const T zero = simd::splat<T>(0.0);
-  const auto has_area = len > zero;
-  const T inv = simd::splat<T>(1.0) / simd::select(has_area, len, simd::splat<T>(1.0));  // cr / len
-  P n;
-  for (std::size_t d = 0; d < 3; ++d) n[d] = simd::select(has_area, cr[d] * inv, zero);
-  const T third = simd::splat<T>(1.0 / 3.0);  // (a + b + c) / 3
-  const T gx = (a[0] + b[0] + c[0]) * third, gy = (a[1] + b[1] + c[1]) * third;
-  const auto inverted = n[0] * gx + n[1] * gy + n[2] * zero < zero;  // dot(n, horizontal(g)) < 0
-  for (std::size_t d = 0; d < 3; ++d) n[d] = simd::select(inverted, n[d] * simd::splat<T>(-1.0), n[d]);
-  const T area = simd::splat<T>(0.5) * len;
-  T s = zero;
-  if (heron) {  // heron_area(a, b, c)
-    const T la = length(minus(b, c)), lb = length(minus(c, a)), lc = length(minus(a, b));
-    const T p = simd::splat<T>(0.5) * (la + lb + lc);
-    const T s2 = p * (p - la) * (p - lb) * (p - lc);
-    s = simd::select(s2 > zero, simd::sqrt(simd::select(s2 > zero, s2, zero)), zero);
-  }
-  for (int l = 0; l < L; ++l) {
-    const std::size_t k = t + static_cast<std::size_t>(l);
-    tri_n_[k] = Vec3{{simd::lane(n[0], l), simd::lane(n[1], l), simd::lane(n[2], l)}};
-    tri_area_[k] = simd::lane(area, l);
-    if (heron) tri_heron_[k] = simd::lane(s, l);
-    inverted_pieces += simd::test(inverted, l) ? 1 : 0;
-  }
-}
-
-template <class T>
 void FlexibleMesh::node_radius_lanes(const Walls<3>& walls, std::size_t i, bool inverses) {
   // Each lane horizontal_radius(x) and its inverse (0 on the axis), in their operations.
   constexpr int L = simd::lanes<T>;
@@ -251,11 +205,21 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
                  node_radius_.data());
 
   // (2) Eq. 21 normals and areas, oriented away from the axis (Eq. 22): a flip is an inverted
-  // piece. WSA: the Heron areas of the servo too. simd::kWidth triangles at a time.
-  const bool heron = spec_.servo == MeshServo::Triangle;
-  std::size_t t = t_begin;
-  for (; t + simd::kWidth <= t_end; t += simd::kWidth) triangle_lanes<simd::wide>(walls, t, heron);
-  for (; t < t_end; ++t) triangle_lanes<double>(walls, t, heron);
+  // piece. From the walls' planes of this step, which the contact pass found where the nodes
+  // are now (found here only where it did not run). The area is also WSA's S: Heron's area
+  // (SPEC, p = (a + b + c) / 2) is the same number, found as |(b - a) x (c - a)| / 2.
+  const std::vector<FacePlane<3>>& faces = walls.face_planes();
+  for (std::size_t t = t_begin; t < t_end; ++t) {
+    const FacePlane<3>& f = faces[tris_[t]];
+    // Inverted: the outward normal points towards the axis (at node a; every point of the
+    // plane has normal . x = offset, so the horizontal part is offset - n_z a_z).
+    const double a_z = walls.node_position(nodes_[tri_nodes_[t][0]])[2];
+    const bool has_area = f.valid();
+    const bool inverted = has_area && f.offset - f.normal[2] * a_z < 0.0;
+    tri_n_[t] = has_area ? (inverted ? -f.normal : f.normal) : Vec3{};
+    tri_area_[t] = has_area ? f.area : 0.0;
+    inverted_pieces += inverted ? 1 : 0;
+  }
 
   // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
   // clamp per triangle would cut the pull of the soft triangles and bias the mean.
@@ -282,7 +246,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     const double v0 = no_contact_speed<3>(piece_servo, ctx.dt);
     const double virtual_stiffness = servo.kn_wall / (servo.d50 * servo.d50);  // per area
     for (std::size_t t = t_begin; t < t_end; ++t) {
-      const double s = tri_heron_[t];
+      const double s = tri_area_[t];
       const double per_area = s > 0.0 ? 1.0 / s : 0.0;  // (one division for the pressure and the weight)
       const PieceLoad<3>& l = walls.load(tris_[t]);
       const ServoOutput out = servo_velocity_at(piece_servo, v0, l.normal_force * per_area, s, l.kn_sum, ctx.dt);

@@ -250,11 +250,6 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<double> tri_vel_;
   std::vector<Vec3> tri_push_;     // control: raw weight x servo velocity x normal
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
-  std::vector<double> tri_heron_;  // WSA: heron_area() of each triangle this step
-  /// tri_n_, tri_area_ (and with `heron` tri_heron_) of active triangles [t, t + lanes<T>)
-  /// from the node positions, each lane the IEEE operations of the scalar expressions.
-  template <class T>
-  void triangle_lanes(const Walls<3>& walls, std::size_t t, bool heron);
   /// node_radius_ (and node_inv_radius_ if `inverses`) of the active nodes.
   void node_radii(const Walls<3>& walls, bool inverses);
   template <class T>

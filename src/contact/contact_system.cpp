@@ -999,6 +999,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   // particles, mesh pieces by piece, each thread into its own list (each row is sorted by piece
   // below, so the lists do not depend on the thread count).
   if (near_by_thread_.size() < static_cast<std::size_t>(nt)) near_by_thread_.resize(static_cast<std::size_t>(nt));
+  const std::vector<FacePlane>& faces = walls.face_planes();  // (where the nodes are now: the pass then reuses them)
   FLEXDEM_OMP(parallel num_threads(nt) if (nt > 1))
   {
     const int t = thread_index(), m = team_size();
@@ -1037,8 +1038,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       }
       // A triangle's plane first: a centre farther from it than r + s_i + s_p (with a margin above
       // roundoff) is farther still from the triangle (most of the box lies deep inside the specimen).
-      FacePlane f;
-      face_plane(walls, p, f);
+      const FacePlane& f = faces[p];
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
         const double r = reach_[i] + piece_skin;
         if (f.beyond(f.height(particles.position[i]), r)) return;
@@ -1118,95 +1118,6 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   ++stats_.rebuilds;
 }
 
-/// The planes of simd::lanes<T> triangle pieces (active ones), lane l into *out[l]: the same
-/// IEEE operations in every lane as for one (T = double), so a lane is bit-identical to it.
-template <int Dim>
-template <class T>
-void ContactSystem<Dim>::face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out) {
-  if constexpr (Dim == 3) {
-    using W = kernel::V<T, 3>;
-    constexpr int L = simd::lanes<T>;
-    auto node = [&](int k) {  // node k of every lane's triangle
-      W v;
-      for (int d = 0; d < 3; ++d)
-        v.c[d] = simd::make<T>([&](int l) { return walls.node_position(walls.piece(p[l]).nodes[k])[d]; });
-      return v;
-    };
-    auto minus = [](const W& u, const W& v) { return W{{u.c[0] - v.c[0], u.c[1] - v.c[1], u.c[2] - v.c[2]}}; };
-    auto scaled = [](const T& s, const W& v) { return W{{s * v.c[0], s * v.c[1], s * v.c[2]}}; };
-    const W a = node(0);
-    const W ab = minus(node(1), a), ac = minus(node(2), a);
-    const W n = kernel::cross(ab, ac);  // outward, twice the area
-    const T length2 = kernel::dot(n, n);
-    const T inv2 = simd::splat<T>(1.0) / length2;  // one division per triangle: this runs every pass
-    const W normal = scaled(simd::sqrt(inv2), n);
-    // Barycentric weight of b at x: ((x - a) x ac) . n / |n|^2 = (x - a) . (ac x n) / |n|^2.
-    const W wb = scaled(inv2, kernel::cross(ac, n)), wc = scaled(inv2, kernel::cross(n, ab));
-    // Node k's altitude squared over its weight squared: |n|^2 / |opposite edge|^2 (one
-    // division for the three).
-    const W bc = minus(ac, ab);
-    const T ea = kernel::dot(bc, bc), eb = kernel::dot(ac, ac), ec = kernel::dot(ab, ab);
-    const T s = length2 / (ea * eb * ec);
-    const T offset = kernel::dot(normal, a), offset_b = kernel::dot(wb, a), offset_c = kernel::dot(wc, a);
-    const T scale_a = s * eb * ec, scale_b = s * ea * ec, scale_c = s * ea * eb;
-    for (int l = 0; l < L; ++l) {
-      FacePlane& f = *out[l];
-      auto at = [l](const W& v) { return V{{simd::lane(v.c[0], l), simd::lane(v.c[1], l), simd::lane(v.c[2], l)}}; };
-      f.normal = at(normal);
-      f.offset = simd::lane(offset, l);
-      f.weight = {at(wb), at(wc)};
-      f.weight_offset = {simd::lane(offset_b, l), simd::lane(offset_c, l)};
-      f.edge_scale = {simd::lane(scale_a, l), simd::lane(scale_b, l), simd::lane(scale_c, l)};
-      if (!(simd::lane(length2, l) > 0.0)) f.invalidate();
-    }
-  } else {
-    (void)walls, (void)p, (void)out;
-  }
-}
-
-/// The plane of triangle piece p into f (invalid for another kind or a degenerate triangle).
-template <int Dim>
-void ContactSystem<Dim>::face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f) {
-  f.invalidate();
-  if constexpr (Dim == 3) {
-    const Piece<Dim>& pc = walls.piece(p);
-    if (!pc.active || pc.kind != PieceKind::Triangle) return;
-    FacePlane* out = &f;
-    face_plane_lanes<double>(walls, &p, &out);
-  }
-}
-
-template <int Dim>
-void ContactSystem<Dim>::face_planes(const Walls<Dim>& walls) {
-  if constexpr (Dim == 3) {
-    // The active triangles, simd::kWidth at a time (the rest one by one); other pieces invalid.
-    // Which pieces those are changes only with the walls' version.
-    if (face_.size() != walls.piece_count() || face_version_ != walls.version()) {
-      face_.resize(walls.piece_count());
-      face_pieces_.clear();
-      for (PieceId p = 0; p < walls.piece_count(); ++p) {
-        const Piece<Dim>& pc = walls.piece(p);
-        if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
-        else face_[p].invalidate();
-      }
-      face_version_ = walls.version();
-    }
-    constexpr int L = simd::kWidth;
-    std::size_t k = 0;
-    for (; k + L <= face_pieces_.size(); k += L) {
-      FacePlane* out[L];
-      for (int l = 0; l < L; ++l) out[l] = &face_[face_pieces_[k + static_cast<std::size_t>(l)]];
-      face_plane_lanes<simd::wide>(walls, &face_pieces_[k], out);
-    }
-    for (; k < face_pieces_.size(); ++k) {
-      FacePlane* out = &face_[face_pieces_[k]];
-      face_plane_lanes<double>(walls, &face_pieces_[k], &out);
-    }
-  } else {
-    (void)walls;
-  }
-}
-
 template <int Dim>
 void ContactSystem<Dim>::compute_forces(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx) {
   force_pass(particles, walls, ctx, false);
@@ -1273,7 +1184,7 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   }
   if constexpr (Dim == 3) {
     const auto t0 = std::chrono::steady_clock::now();
-    face_planes(walls);
+    face_ = walls.face_planes().data();
     stats_.wall_row_seconds += seconds_since(t0);
   }
   const ContactParams& law = settings_.particle;

@@ -367,7 +367,6 @@ class ContactSystem {
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
   /// face_ for this pass: the plane of every active triangle (3D).
-  void face_planes(const Walls<Dim>& walls);
 
   ContactSettings settings_;
   mutable ContactStats stats_;
@@ -482,43 +481,12 @@ class ContactSystem {
   std::vector<NearPiece> near_rows_;                           // the candidates row by row
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
-  // The plane of each triangle piece in this force pass (indexed by piece; 3D): wall_rows culls
-  // the candidates farther from it than their radius, takes the one-sided test from it, finds
-  // a centre above the face's interior from its barycentric weights without the general
-  // closest-point routine, and culls one past an edge's line by more than its radius.
-  // 128 bytes: two cache lines, read together by wall_rows.
-  struct alignas(64) FacePlane {
-    V normal{};                       // outward unit normal: (b - a) x (c - a) normalised
-    double offset = 0.0;              // normal . a
-    std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
-    std::array<double, 2> weight_offset{};
-    // Per unit weight squared, the squared distance in the plane from the line of the edge
-    // opposite node a (b, c): a point of weight w < 0 lies w^2 edge_scale[k] from that line.
-    // All > 0 for an active triangle of non-zero area; edge_scale[0] = 0 marks any other piece.
-    std::array<double, 3> edge_scale{};
-
-    bool valid() const { return edge_scale[0] > 0.0; }
-    void invalidate() { edge_scale[0] = 0.0; }
-    /// Signed distance of x from the plane (> 0 outside).
-    double height(const V& x) const { return dot(normal, x) - offset; }
-    /// A sphere of radius r at height h cannot touch the triangle: farther from its plane than
-    /// r (a margin above roundoff), so farther still from the triangle, on either side.
-    bool beyond(double h, double r) const { return valid() && std::abs(h) > r * (1.0 + 1e-9); }
-    /// The same for a centre at height h whose projection has weights w (a, b, c), some of
-    /// them negative: outside an edge's line, the triangle is at least that line's distance
-    /// away in the plane (valid triangles only).
-    bool clear_of(double h, const std::array<double, 3>& w, double r) const {
-      double d2 = 0.0;  // the largest squared distance from an edge line the projection is past
-      for (int k = 0; k < 3; ++k) d2 = std::max(d2, w[k] < 0.0 ? w[k] * w[k] * edge_scale[k] : 0.0);
-      return h * h + d2 > r * r * (1.0 + 1e-8);
-    }
-  };
-  std::vector<FacePlane> face_;
-  std::vector<PieceId> face_pieces_;  // face_planes(): the active triangles
-  std::uint64_t face_version_ = ~std::uint64_t{0};  // the walls' version face_pieces_ was found for
-  static void face_plane(const Walls<Dim>& walls, PieceId p, FacePlane& f);
-  template <class T>
-  static void face_plane_lanes(const Walls<Dim>& walls, const PieceId* p, FacePlane* const* out);
+  // The plane of each triangle piece in this force pass (Walls::face_planes(), by piece; 3D):
+  // wall_rows culls the candidates farther from it than their radius, takes the one-sided test
+  // from it, finds a centre above the face's interior from its barycentric weights without the
+  // general closest-point routine, and culls one past an edge's line by more than its radius.
+  using FacePlane = flexdem::FacePlane<Dim>;
+  const FacePlane* face_ = nullptr;
 
   // Per-thread scratch of the force passes (a halo chunk holds data only where its flag is set).
   std::vector<Halo> halo_;

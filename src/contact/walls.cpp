@@ -1,5 +1,8 @@
 #include "contact/walls.hpp"
 
+#include "contact/pair_kernel.hpp"
+#include "core/simd.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -61,6 +64,7 @@ void Walls<Dim>::clear_loads() {
 
 template <int Dim>
 void Walls<Dim>::advance(double dt) {
+  ++geometry_epoch_;
   for (auto& pl : planes_) pl.point += pl.velocity * dt;
   for (auto& c : cylinders_) c.radius += c.radial_velocity * dt;
   for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
@@ -165,6 +169,99 @@ typename Walls<Dim>::V Walls<Dim>::point_velocity(PieceId p, const V& x) const {
     const double wa = 1.0 - wb - wc;
     return wa * node_vel_[pc.nodes[0]] + wb * node_vel_[pc.nodes[1]] + wc * node_vel_[pc.nodes[2]];
   }
+}
+
+/// The planes of simd::lanes<T> triangle pieces (active ones), lane l into *out[l]: the same
+/// IEEE operations in every lane as for one (T = double), so a lane is bit-identical to it.
+template <int Dim>
+template <class T>
+void Walls<Dim>::face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out) const {
+  if constexpr (Dim == 3) {
+    using W = kernel::V<T, 3>;
+    constexpr int L = simd::lanes<T>;
+    auto node = [&](int k) {  // node k of every lane's triangle
+      W v;
+      for (int d = 0; d < 3; ++d)
+        v.c[d] = simd::make<T>([&](int l) { return node_pos_[pieces_[p[l]].nodes[k]][d]; });
+      return v;
+    };
+    auto minus = [](const W& u, const W& v) { return W{{u.c[0] - v.c[0], u.c[1] - v.c[1], u.c[2] - v.c[2]}}; };
+    auto scaled = [](const T& s, const W& v) { return W{{s * v.c[0], s * v.c[1], s * v.c[2]}}; };
+    const W a = node(0);
+    const W ab = minus(node(1), a), ac = minus(node(2), a);
+    const W n = kernel::cross(ab, ac);  // outward, twice the area
+    const T length2 = kernel::dot(n, n);
+    const T inv2 = simd::splat<T>(1.0) / length2;  // one division per triangle: this runs every step
+    const W normal = scaled(simd::sqrt(inv2), n);
+    const T area = simd::splat<T>(0.5) * simd::sqrt(length2);
+    // Barycentric weight of b at x: ((x - a) x ac) . n / |n|^2 = (x - a) . (ac x n) / |n|^2.
+    const W wb = scaled(inv2, kernel::cross(ac, n)), wc = scaled(inv2, kernel::cross(n, ab));
+    // Node k's altitude squared over its weight squared: |n|^2 / |opposite edge|^2 (one
+    // division for the three).
+    const W bc = minus(ac, ab);
+    const T ea = kernel::dot(bc, bc), eb = kernel::dot(ac, ac), ec = kernel::dot(ab, ab);
+    const T s = length2 / (ea * eb * ec);
+    const T offset = kernel::dot(normal, a), offset_b = kernel::dot(wb, a), offset_c = kernel::dot(wc, a);
+    const T scale_a = s * eb * ec, scale_b = s * ea * ec, scale_c = s * ea * eb;
+    for (int l = 0; l < L; ++l) {
+      FacePlane<Dim>& f = *out[l];
+      auto at = [l](const W& v) { return V{{simd::lane(v.c[0], l), simd::lane(v.c[1], l), simd::lane(v.c[2], l)}}; };
+      f.normal = at(normal);
+      f.offset = simd::lane(offset, l);
+      f.weight = {at(wb), at(wc)};
+      f.weight_offset = {simd::lane(offset_b, l), simd::lane(offset_c, l)};
+      f.edge_scale = {simd::lane(scale_a, l), simd::lane(scale_b, l), simd::lane(scale_c, l)};
+      f.area = simd::lane(area, l);
+      if (!(simd::lane(length2, l) > 0.0)) f.invalidate();
+    }
+  } else {
+    (void)p, (void)out;
+  }
+}
+
+template <int Dim>
+void Walls<Dim>::face_plane(PieceId p, FacePlane<Dim>& f) const {
+  f.invalidate();
+  if constexpr (Dim == 3) {
+    const Piece<Dim>& pc = pieces_[p];
+    if (!pc.active || pc.kind != PieceKind::Triangle) return;
+    FacePlane<Dim>* out = &f;
+    face_plane_lanes<double>(&p, &out);
+  }
+}
+
+template <int Dim>
+const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
+  if (face_epoch_ == geometry_epoch_ && face_.size() == pieces_.size()) return face_;
+  if constexpr (Dim == 3) {
+    // The active triangles, simd::kWidth at a time (the rest one by one); other pieces invalid.
+    // Which pieces those are changes only with the version.
+    if (face_.size() != pieces_.size() || face_version_ != version_) {
+      face_.resize(pieces_.size());
+      face_pieces_.clear();
+      for (PieceId p = 0; p < pieces_.size(); ++p) {
+        const Piece<Dim>& pc = pieces_[p];
+        if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
+        else face_[p].invalidate();
+      }
+      face_version_ = version_;
+    }
+    constexpr int L = simd::kWidth;
+    std::size_t k = 0;
+    for (; k + L <= face_pieces_.size(); k += L) {
+      FacePlane<Dim>* out[L];
+      for (int l = 0; l < L; ++l) out[l] = &face_[face_pieces_[k + static_cast<std::size_t>(l)]];
+      face_plane_lanes<simd::wide>(&face_pieces_[k], out);
+    }
+    for (; k < face_pieces_.size(); ++k) {
+      FacePlane<Dim>* out = &face_[face_pieces_[k]];
+      face_plane_lanes<double>(&face_pieces_[k], &out);
+    }
+  } else {
+    face_.assign(pieces_.size(), FacePlane<Dim>{});  // (no triangles in 2D: every plane invalid)
+  }
+  face_epoch_ = geometry_epoch_;
+  return face_;
 }
 
 template class Walls<2>;

@@ -13,7 +13,9 @@
 // Every step the contact pass sums, per piece, the force the particles exert
 // on it, its normal part and the normal stiffness of its contacts: exactly
 // what servo controllers and flexible boundary algorithms read.
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -76,6 +78,39 @@ struct Piece {
   bool active = true;             // retired pieces keep their id but take no contacts
 };
 
+/// The plane of a triangle piece where its nodes are now (3D): what the contact pass reads to
+/// cull, classify and place a centre's contact with it, and the boundary's servo its normal
+/// and area. 128 bytes: two cache lines, read together by the wall pass.
+template <int Dim>
+struct alignas(64) FacePlane {
+  using V = Vec<Dim>;
+  V normal{};                       // outward unit normal: (b - a) x (c - a) normalised
+  double offset = 0.0;              // normal . a
+  std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
+  std::array<double, 2> weight_offset{};
+  // Per unit weight squared, the squared distance in the plane from the line of the edge
+  // opposite node a (b, c): a point of weight w < 0 lies w^2 edge_scale[k] from that line.
+  // All > 0 for an active triangle of non-zero area; edge_scale[0] = 0 marks any other piece.
+  std::array<double, 3> edge_scale{};
+  double area = 0.0;  // [m^2] |(b - a) x (c - a)| / 2
+
+  bool valid() const { return edge_scale[0] > 0.0; }
+  void invalidate() { edge_scale[0] = 0.0; }
+  /// Signed distance of x from the plane (> 0 outside).
+  double height(const V& x) const { return dot(normal, x) - offset; }
+  /// A sphere of radius r at height h cannot touch the triangle: farther from its plane than
+  /// r (a margin above roundoff), so farther still from the triangle, on either side.
+  bool beyond(double h, double r) const { return valid() && std::abs(h) > r * (1.0 + 1e-9); }
+  /// The same for a centre at height h whose projection has weights w (a, b, c), some of
+  /// them negative: outside an edge's line, the triangle is at least that line's distance
+  /// away in the plane (valid triangles only).
+  bool clear_of(double h, const std::array<double, 3>& w, double r) const {
+    double d2 = 0.0;  // the largest squared distance from an edge line the projection is past
+    for (int k = 0; k < 3; ++k) d2 = std::max(d2, w[k] < 0.0 ? w[k] * w[k] * edge_scale[k] : 0.0);
+    return h * h + d2 > r * r * (1.0 + 1e-8);
+  }
+};
+
 template <int Dim>
 class Walls {
  public:
@@ -100,6 +135,7 @@ class Walls {
   /// Moves a node by hand (vertex reset, protruding node): counted for the skin.
   void set_node_position(NodeId n, const V& x) {
     node_pos_[n] = x;
+    ++geometry_epoch_;
     if (n < node_ref_.size()) {
       const double d = norm(x - node_ref_[n]);
       max_motion_ = max_motion_ > d ? max_motion_ : d;
@@ -107,7 +143,6 @@ class Walls {
     }
     piece_motion_fresh_ = false;
   }
-  V& node_position(NodeId n) { return node_pos_[n]; }
   const V& node_position(NodeId n) const { return node_pos_[n]; }
   V& node_velocity(NodeId n) { return node_vel_[n]; }
   const V& node_velocity(NodeId n) const { return node_vel_[n]; }
@@ -164,8 +199,17 @@ class Walls {
   /// Marks the contact lists stale: topology or a position changed by hand.
   void touch() {
     ++version_;
+    ++geometry_epoch_;
     piece_motion_fresh_ = false;
   }
+  /// The plane of every active triangle piece where the nodes are now, by piece id (3D; any
+  /// other piece's invalid): found again only when the nodes moved (advance(),
+  /// set_node_position()) or the pieces changed since the last call, so that the contact pass
+  /// and a boundary's servo in one step share one computation.
+  const std::vector<FacePlane<Dim>>& face_planes();
+  /// The plane of piece p alone, as face_planes() finds it (invalid for another kind or a
+  /// degenerate triangle).
+  void face_plane(PieceId p, FacePlane<Dim>& f) const;
   std::uint64_t version() const { return version_; }
 
   /// Velocity of the point `x` of piece p (interpolated from the nodes).
@@ -174,6 +218,7 @@ class Walls {
   /// Checkpoints: the whole state, saved or loaded by one list (see io/archive.hpp).
   template <class Archive>
   void archive(Archive& a) {
+    ++geometry_epoch_;
     a.vec(planes_), a.vec(cylinders_), a.vec(pieces_), a.vec(loads_), a.vec(node_pos_), a.vec(node_vel_);
     a.pod(max_motion_), a.pod(version_);
     a.vec(plane_ref_), a.vec(cylinder_ref_), a.vec(node_ref_);
@@ -207,6 +252,15 @@ class Walls {
   std::vector<V> node_cert_ref_;
   std::vector<double> cert_disp_;  // refresh_piece_motion()'s scratch
   bool cert_own_ref_ = false;
+  // face_planes(): the planes, the active triangles they are found for (with the version
+  // they were listed at), and the geometry's epoch (bumped by whatever moves a node or changes
+  // the pieces) they were found at.
+  std::vector<FacePlane<Dim>> face_;
+  std::vector<PieceId> face_pieces_;
+  std::uint64_t face_version_ = ~std::uint64_t{0};
+  std::uint64_t geometry_epoch_ = 0, face_epoch_ = ~std::uint64_t{0};
+  template <class T>
+  void face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out) const;
 };
 
 extern template class Walls<2>;

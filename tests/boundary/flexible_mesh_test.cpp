@@ -779,9 +779,10 @@ TEST(FlexibleMesh, AnInvertedTriangleIsCountedAndFlippedNotThrown) {
 }
 
 TEST(FlexibleMesh, TheTriangleGeometryOfEachStepIsTheScalarFormulasToTheBit) {
-  // control() finds the normals, areas and (WSA) Heron areas several triangles at a time; each
-  // must be what the formulas give one by one. 7 nodes per ring, 3 wall rings: 42 triangles,
-  // whole groups and a remainder; the nodes jittered, one dragged so that a triangle inverts.
+  // control() takes the normals and areas (WSA: its S) from the walls' planes, which are found
+  // several triangles at a time; each must be what the formulas give one by one, and S agree
+  // with Heron's formula. 7 nodes per ring, 3 wall rings: 42 triangles, whole groups and a
+  // remainder; the nodes jittered, one dragged so that a triangle inverts.
   FlexibleMeshSpec spec;
   spec.layers = 3;
   spec.nodes_per_ring = 7;
@@ -813,12 +814,12 @@ TEST(FlexibleMesh, TheTriangleGeometryOfEachStepIsTheScalarFormulasToTheBit) {
     const Vec3 a = pos(0), b = pos(1), c = pos(2);
     const Vec3 cr = cross(b - a, c - a);
     const double len = norm(cr);
-    Vec3 n = cr / len;
-    const Vec3 g = (a + b + c) / 3.0;
-    if (dot(n, Vec3{{g[0], g[1], 0.0}}) < 0.0) n = -n;
+    Vec3 n = std::sqrt(1.0 / dot(cr, cr)) * cr;
+    if (dot(n, Vec3{{a[0], a[1], 0.0}}) < 0.0) n = -n;  // (inverted: towards the axis at node a)
     EXPECT_EQ(rig.mesh.triangle_normals()[t], n) << "triangle " << t;
     EXPECT_EQ(rig.mesh.triangle_areas()[t], 0.5 * len) << "triangle " << t;
-    const double s = FlexibleMesh::heron_area(a, b, c);
+    const double s = 0.5 * len;
+    EXPECT_NEAR(s, FlexibleMesh::heron_area(a, b, c), 1e-12 * s) << "triangle " << t;
     const PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
     // (the pressure as the force times the inverse area, which also gives the stiffness weight)
     const ServoOutput want = servo_velocity<3>(sv, l.normal_force * (1.0 / s), s, l.kn_sum, kDt);

@@ -3,6 +3,9 @@
 // steady motion and moves by hand are counted in full.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <vector>
+
 #include "contact/walls.hpp"
 
 namespace flexdem {
@@ -93,6 +96,50 @@ TEST(WallsMotion, EachPieceIsBoundByItsOwnNodesAndIsUnknownUntilRefreshed) {
   EXPECT_NEAR(w.piece_motion()[t1], 0.05, 1e-12);
   w.touch();  // topology changed by hand
   EXPECT_TRUE(w.piece_motion().empty());
+}
+
+TEST(WallsMotion, TheTrianglesPlanesFollowEveryMoveOfTheirNodes) {
+  // face_planes() is found once per position of the nodes and shared by the contact pass and
+  // the servo: after advance(), a move by hand or a retired piece it must be found again, and
+  // every lane of it must be the plane of that triangle alone.
+  Walls<3> w;
+  std::vector<NodeId> n;
+  for (int k = 0; k < 12; ++k)
+    n.push_back(w.add_node(Vec<3>{{{std::cos(0.5 * k), std::sin(0.5 * k), 0.3 * (k % 3)}}}));
+  std::vector<PieceId> tris;
+  for (int k = 0; k + 2 < 12; ++k) tris.push_back(w.add_piece({n[k], n[k + 1], n[k + 2]}));
+  Plane<3> floor;
+  floor.normal = Vec<3>{{{0.0, 0.0, 1.0}}};
+  const PieceId plane = w.add_plane(floor);
+  auto expect_current = [&](const char* when) {
+    const std::vector<FacePlane<3>>& f = w.face_planes();
+    ASSERT_EQ(f.size(), w.piece_count()) << when;
+    EXPECT_FALSE(f[plane].valid()) << when;
+    for (const PieceId p : tris) {
+      FacePlane<3> one;
+      w.face_plane(p, one);
+      EXPECT_EQ(f[p].valid(), one.valid()) << when;
+      if (!one.valid()) continue;
+      EXPECT_EQ(f[p].normal, one.normal) << when << ", piece " << p;
+      EXPECT_EQ(f[p].offset, one.offset) << when;
+      EXPECT_EQ(f[p].weight[0], one.weight[0]) << when;
+      EXPECT_EQ(f[p].area, one.area) << when;
+      const Piece<3>& pc = w.piece(p);
+      const Vec<3> a = w.node_position(pc.nodes[0]), b = w.node_position(pc.nodes[1]), c = w.node_position(pc.nodes[2]);
+      EXPECT_NEAR(f[p].area, 0.5 * norm(cross(b - a, c - a)), 1e-12) << when;
+      EXPECT_NEAR(f[p].height(a), 0.0, 1e-12) << when;
+      EXPECT_NEAR(f[p].height(a + f[p].normal), 1.0, 1e-12) << when;
+    }
+  };
+  expect_current("at the start");
+  for (const NodeId m : n) w.node_velocity(m) = Vec<3>{{{0.1 * m, -0.05, 0.2}}};
+  w.advance(0.5);
+  expect_current("after advance");
+  w.set_node_position(n[4], Vec<3>{{{0.0, 0.0, 2.0}}});
+  expect_current("after a move by hand");
+  w.retire(tris[3]);
+  expect_current("after a retirement");
+  EXPECT_FALSE(w.face_planes()[tris[3]].valid());
 }
 
 }  // namespace
