@@ -7,7 +7,9 @@
 //   WallPass*       compute_forces() for a layer of separated particles each touching a plane,
 //                   a segment chain (2D) or a triangle mesh (3D) (items: particles)
 //   BoundaryUpdate  one step of a flexible boundary at N_l = 20 (the paper presets' geometry): the
-//                   servo of every piece from its loads, node velocities, walls.advance(), the
+//                   triangles' planes (3D: Walls::face_planes(), which a run's contact pass finds
+//                   first), the servo of every piece from its loads, node velocities (WSA with the
+//                   presets' stabilisation), walls.advance(), the
 //                   vertex reset / protruding-node check (2D chain, WRA and WSA at N_p = 30);
 //                   loads fixed at 0.1% above sigma3 on every piece (items: steps)
 //
@@ -195,7 +197,11 @@ void BoundaryUpdate(benchmark::State& state) {
   else
     b = std::make_unique<FlexibleMesh>(FlexibleMesh::build(
         w, FlexibleMeshSpec{.layers = 20, .nodes_per_ring = 30, .radius_m = 0.5 * width,
-                            .servo = wsa ? MeshServo::Triangle : MeshServo::Ring},
+                            .servo = wsa ? MeshServo::Triangle : MeshServo::Ring,
+                            // WSA as the presets run it (test.wsa_stabilised, d50 2 m)
+                            .project_normal = wsa, .overlap_guard = wsa ? 1.0 : 0.0, .stiffness_weights = wsa,
+                            .node_offset = wsa ? 2.0 : 0.0, .radial_nodes = wsa, .vertex_slope = wsa ? 1.0 : 0.0,
+                            .promote_gap = wsa ? 1.0 : 0.0},
         platens, servo));
   // Loads: 0.1% above sigma3 on every lateral piece, three contacts each.
   auto set_loads = [&] {

@@ -1213,13 +1213,21 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
     pair_entries(SlotRange{pair_start_[rows.first], pair_start_[rows.last]}, own, halo, st, out);
   };
   // The patches' pairs and rows (after all rows: their particles are anyone's), applied
-  // directly by one thread; their time is neither the pairs' nor the rows' (see ContactStats).
+  // directly by one thread (thread 0), timed as the pairs' and the rows' (they are the pairs
+  // and wall contacts the next rebuild will list in rows).
   const bool has_patches = pair_j_.size() > extra_begin_ || !patched_rows_.empty();
   auto patched_pass = [&](PassStats& pp, PassStats& wp) {
-    if (pair_j_.size() > extra_begin_) pair_entries(SlotRange{extra_begin_, pair_j_.size()}, SlotRange{0, n}, nullptr, pp);
-    if (!patched_rows_.empty())
+    if (pair_j_.size() > extra_begin_) {
+      const auto t0 = std::chrono::steady_clock::now();
+      pair_entries(SlotRange{extra_begin_, pair_j_.size()}, SlotRange{0, n}, nullptr, pp);
+      stats_.pair_seconds += seconds_since(t0);
+    }
+    if (!patched_rows_.empty()) {
+      const auto t0 = std::chrono::steady_clock::now();
       wall_rows(particles, walls, ctx.dt, patched_rows_.data(), patched_rows_.data() + patched_rows_.size(), nullptr,
                 wp);
+      stats_.wall_row_seconds += seconds_since(t0);
+    }
   };
   // The rows of `own`, a block of kFusedRows at a time: its pairs, then its wall contacts, while
   // the block's particles are still in cache (after the whole particle pass they were not: the

@@ -99,7 +99,8 @@ struct ContactStats {
   std::size_t patches = 0;             // lists patched instead (ContactSettings::patch_lists) since the start
   double rebuild_seconds = 0.0;        // [s] wall-clock time spent in them (sorting and patches included)
   double pair_seconds = 0.0;           // [s] wall-clock time of the particle pairs in the force passes
-                                       //     since the start (thread 0's rows when threaded)
+                                       //     since the start (thread 0's rows when threaded, and
+                                       //     the pairs of the patches, which thread 0 evaluates)
   double wall_row_seconds = 0.0;       // [s] the same for the particle-wall contacts (the triangles'
                                        //     planes of each pass included)
   std::size_t shared_chunks = 0;       // chunks of rows whose pairs a thread other than their owner

@@ -84,15 +84,16 @@ struct Piece {
 template <int Dim>
 struct alignas(64) FacePlane {
   using V = Vec<Dim>;
+  // (The normal, the offset and the area first: the one cache line a servo reads.)
   V normal{};                       // outward unit normal: (b - a) x (c - a) normalised
   double offset = 0.0;              // normal . a
-  std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
+  double area = 0.0;                // [m^2] |(b - a) x (c - a)| / 2
   std::array<double, 2> weight_offset{};
+  std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
   // Per unit weight squared, the squared distance in the plane from the line of the edge
   // opposite node a (b, c): a point of weight w < 0 lies w^2 edge_scale[k] from that line.
   // All > 0 for an active triangle of non-zero area; edge_scale[0] = 0 marks any other piece.
   std::array<double, 3> edge_scale{};
-  double area = 0.0;  // [m^2] |(b - a) x (c - a)| / 2
 
   bool valid() const { return edge_scale[0] > 0.0; }
   void invalidate() { edge_scale[0] = 0.0; }
