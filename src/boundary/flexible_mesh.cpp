@@ -375,7 +375,7 @@ void FlexibleMesh::find_neighbours() {
   rings_found_ = {bottom_, top_};
 }
 
-bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in,
+inline bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i, Vec3& v, bool may_go_in,
                                      double v_max, double dt) const {
   // The neighbours of node i: the other nodes of its active triangles; those of a vertex node
   // in the next node ring apart.
@@ -395,7 +395,7 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
     }
   }
   if (n == 0) return false;
-  r_mean /= n;
+  r_mean *= 1.0 / n;  // (a multiplication: n is one of a few counts, its inverse folded)
   const Vec3 x = walls.node_position(nodes_[i]);
   const double r = node_radius_[i];
   if (r <= 0.0) return false;
@@ -415,7 +415,8 @@ bool FlexibleMesh::limit_node_offset(const Walls<3>& walls, int k, std::size_t i
   // The radial speed that keeps r + vr dt within [r_lo, r_hi], no faster than the larger of
   // the servo's own speed and the clamp speed (a node outside is brought back, not snapped),
   // and not inward while the guard holds the node.
-  const double lo = (r_lo - r) / dt, hi = (r_hi - r) / dt;
+  const double inv_dt = 1.0 / dt;  // (hoisted by the inlined caller: one division per pass)
+  const double lo = (r_lo - r) * inv_dt, hi = (r_hi - r) * inv_dt;
   double bounded = std::clamp(vr, lo, hi);  // r_lo <= r_hi
   if (bounded == vr) return false;
   const double cap = std::max(std::abs(vr), v_max);
