@@ -1979,26 +1979,16 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             // A centre above the face's interior (every weight clear of zero) is closest to its
             // projection: the plane and the weights give all the contact needs. Inside or
             // (one-sided) outside, the normal is the face's and the signed distance the
-            // height's negative. A face contact is never merged nor dropped: with no candidate
-            // before it in the row it is applied now, in the order the row would apply it,
-            // and only noted for the edges it holds.
+            // height's negative. A face contact is never merged nor dropped: it is applied
+            // now, and noted for the edges it holds (the row's face contacts come first).
             if (!(std::abs(height) < r)) {
               clear(e);
               continue;
             }
-            if (cand.empty()) {
-              const Piece<Dim>& pc = W.piece(p);
-              apply(i, e, x, r, -height, f.normal, mesh_velocity(pc, {wa, wb, wc}), settings_.wall[pc.material], 1.0,
-                    no_more);
-              faces_now.push_back(e);
-              continue;
-            }
-            Candidate& c = cand.emplace_back();
-            c.entry = e;
-            c.cp.weights = {wa, wb, wc};
-            c.distance = -height;
-            c.normal = f.normal;
-            c.touching = true;
+            const Piece<Dim>& pc = W.piece(p);
+            apply(i, e, x, r, -height, f.normal, mesh_velocity(pc, {wa, wb, wc}), settings_.wall[pc.material], 1.0,
+                  no_more);
+            faces_now.push_back(e);
             continue;
           }
           if (f.clear_of(height, {wa, wb, wc}, r)) {  // past an edge's line by more than the radius allows
@@ -2007,7 +1997,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           }
           // Past one edge's line only, an edge a touching face contact found before it in the
           // row holds: it would be dropped below whatever its closest point (held_by_a_face),
-          // so it is cleared now, without a candidate (the membrane's usual case).
+          // so it is cleared now, without a candidate (the membrane's usual case; the faces
+          // after it in the row are asked once they are all known).
           if (Feature edge; past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge) && a_face_holds(edge, nullptr)) {
             clear(e);
             continue;
