@@ -4,6 +4,7 @@
 #include "core/simd.hpp"
 
 #include <algorithm>
+#include <cstddef>
 #include <cmath>
 
 namespace flexdem {
@@ -203,6 +204,40 @@ void Walls<Dim>::face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out) 
     const T s = length2 / (ea * eb * ec);
     const T offset = kernel::dot(normal, a), offset_b = kernel::dot(wb, a), offset_c = kernel::dot(wc, a);
     const T scale_a = s * eb * ec, scale_b = s * ea * ec, scale_c = s * ea * eb;
+#if FLEXDEM_SIMD && defined(__AVX512F__)
+    if constexpr (L == 8) {
+      // Eight planes of 16 doubles, two cache lines each: the 16 fields of the eight lanes
+      // transposed in registers, two 8 x 8 blocks (the lanes taken apart one double at a time
+      // cost twice the arithmetic).
+      static_assert(sizeof(FacePlane<Dim>) == 128 && offsetof(FacePlane<Dim>, weight) == 56 &&
+                    offsetof(FacePlane<Dim>, edge_scale) == 104);
+      const T valid = simd::select(length2 > simd::splat<T>(0.0), scale_a, simd::splat<T>(0.0));  // (invalidate())
+      const T fields[16] = {normal.c[0], normal.c[1], normal.c[2], offset, area, offset_b, offset_c, wb.c[0],
+                            wb.c[1],     wb.c[2],     wc.c[0],     wc.c[1], wc.c[2], valid,  scale_b, scale_c};
+      for (int half = 0; half < 2; ++half) {
+        __m512d r[8], a[4], b[4];
+        for (int k = 0; k < 8; ++k) r[k] = reinterpret_cast<__m512d>(fields[8 * half + k]);
+        for (int k = 0; k < 4; ++k) {
+          // (the masked forms: GCC 12's plain ones pass an undefined operand it then flags)
+          a[k] = _mm512_mask_unpacklo_pd(r[2 * k], 0xff, r[2 * k], r[2 * k + 1]);  // fields 2k, 2k+1 of lanes 0, 2, 4, 6
+          b[k] = _mm512_mask_unpackhi_pd(r[2 * k], 0xff, r[2 * k], r[2 * k + 1]);  // of lanes 1, 3, 5, 7
+        }
+        // 128-bit blocks: [x.0, x.2, y.0, y.2] (0x88) and [x.1, x.3, y.1, y.3] (0xDD)
+        auto even = [](__m512d x, __m512d y) { return _mm512_mask_shuffle_f64x2(x, 0xff, x, y, 0x88); };
+        auto odd = [](__m512d x, __m512d y) { return _mm512_mask_shuffle_f64x2(x, 0xff, x, y, 0xDD); };
+        auto columns = [&](const __m512d* x, int lane0) {  // lanes lane0, +2, +4, +6 from x[0..3]
+          const __m512d lo0 = even(x[0], x[1]), lo1 = even(x[2], x[3]), hi0 = odd(x[0], x[1]), hi1 = odd(x[2], x[3]);
+          _mm512_store_pd(reinterpret_cast<double*>(out[lane0]) + 8 * half, even(lo0, lo1));
+          _mm512_store_pd(reinterpret_cast<double*>(out[lane0 + 4]) + 8 * half, odd(lo0, lo1));
+          _mm512_store_pd(reinterpret_cast<double*>(out[lane0 + 2]) + 8 * half, even(hi0, hi1));
+          _mm512_store_pd(reinterpret_cast<double*>(out[lane0 + 6]) + 8 * half, odd(hi0, hi1));
+        };
+        columns(a, 0);
+        columns(b, 1);
+      }
+      return;
+    }
+#endif
     for (int l = 0; l < L; ++l) {
       FacePlane<Dim>& f = *out[l];
       auto at = [l](const W& v) { return V{{simd::lane(v.c[0], l), simd::lane(v.c[1], l), simd::lane(v.c[2], l)}}; };

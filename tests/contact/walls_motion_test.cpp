@@ -107,6 +107,10 @@ TEST(WallsMotion, TheTrianglesPlanesFollowEveryMoveOfTheirNodes) {
   for (int k = 0; k < 12; ++k)
     n.push_back(w.add_node(Vec<3>{{{std::cos(0.5 * k), std::sin(0.5 * k), 0.3 * (k % 3)}}}));
   std::vector<PieceId> tris;
+  // First a degenerate one (three nodes on a line: no plane), among the first eight found together.
+  const NodeId l0 = w.add_node(Vec<3>{{{0.0, 0.0, 0.0}}}), l1 = w.add_node(Vec<3>{{{1.0, 1.0, 1.0}}}),
+               l2 = w.add_node(Vec<3>{{{2.0, 2.0, 2.0}}});
+  tris.push_back(w.add_piece({l0, l1, l2}));
   for (int k = 0; k + 2 < 12; ++k) tris.push_back(w.add_piece({n[k], n[k + 1], n[k + 2]}));
   Plane<3> floor;
   floor.normal = Vec<3>{{{0.0, 0.0, 1.0}}};
@@ -132,6 +136,7 @@ TEST(WallsMotion, TheTrianglesPlanesFollowEveryMoveOfTheirNodes) {
     }
   };
   expect_current("at the start");
+  EXPECT_FALSE(w.face_planes()[tris[0]].valid());
   for (const NodeId m : n) w.node_velocity(m) = Vec<3>{{{0.1 * m, -0.05, 0.2}}};
   w.advance(0.5);
   expect_current("after advance");
