@@ -367,7 +367,6 @@ class ContactSystem {
   void certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
-  /// face_ for this pass: the plane of every active triangle (3D).
 
   ContactSettings settings_;
   mutable ContactStats stats_;

@@ -126,8 +126,10 @@ TEST(WallsMotion, TheTrianglesPlanesFollowEveryMoveOfTheirNodes) {
       if (!one.valid()) continue;
       EXPECT_EQ(f[p].normal, one.normal) << when << ", piece " << p;
       EXPECT_EQ(f[p].offset, one.offset) << when;
-      EXPECT_EQ(f[p].weight[0], one.weight[0]) << when;
       EXPECT_EQ(f[p].area, one.area) << when;
+      EXPECT_EQ(f[p].weight, one.weight) << when;
+      EXPECT_EQ(f[p].weight_offset, one.weight_offset) << when;
+      EXPECT_EQ(f[p].edge_scale, one.edge_scale) << when;
       const Piece<3>& pc = w.piece(p);
       const Vec<3> a = w.node_position(pc.nodes[0]), b = w.node_position(pc.nodes[1]), c = w.node_position(pc.nodes[2]);
       EXPECT_NEAR(f[p].area, 0.5 * norm(cross(b - a, c - a)), 1e-12) << when;
