@@ -107,6 +107,8 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_vel_.assign(n_tris, 0.0);
   m.tri_push_.assign(n_tris, Vec3{});
   m.tri_stiff_.assign(n_tris, 0.0);
+  m.tri_force_.assign(n_tris, 0.0);
+  m.tri_kn_.assign(n_tris, 0.0);
 
   // Eq. 21 normals must point outward (Eq. 10/22 only a check).
   for (std::size_t t = 0; t < n_tris; ++t) {
@@ -245,15 +247,30 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   } else {
     const double v0 = no_contact_speed<3>(piece_servo, ctx.dt);
     const double virtual_stiffness = servo.kn_wall / (servo.d50 * servo.d50);  // per area
+    // servo_velocity_at (no integral action) of every triangle, in lanes: the loads side by
+    // side first, then the arithmetic without branches (two divisions per triangle).
     for (std::size_t t = t_begin; t < t_end; ++t) {
-      const double s = tri_area_[t];
-      const double per_area = s > 0.0 ? 1.0 / s : 0.0;  // (one division for the pressure and the weight)
       const PieceLoad<3>& l = walls.load(tris_[t]);
-      const ServoOutput out = servo_velocity_at(piece_servo, v0, l.normal_force * per_area, s, l.kn_sum, ctx.dt);
-      clamped = clamped || out.clamped;
-      tri_vel_[t] = out.velocity;
-      tri_stiff_[t] = s > 0.0 ? (out.virtual_stiffness ? virtual_stiffness : l.kn_sum * per_area) : 0.0;
+      tri_force_[t] = l.normal_force;
+      tri_kn_[t] = l.kn_sum;
     }
+    const double target = piece_servo.target_pa, relaxation = piece_servo.relaxation, dt = ctx.dt;
+    const bool clamp = piece_servo.clamp;
+    bool over_any = false;
+    for (std::size_t t = t_begin; t < t_end; ++t) {
+      const double s = tri_area_[t], kn = tri_kn_[t];
+      const double per_area = s > 0.0 ? 1.0 / s : 0.0;  // (one division for the pressure and the weight)
+      const bool touching = kn > 0.0;  // else the virtual stiffness: inward at v0
+      const double error = tri_force_[t] * per_area - target;
+      const double gain = relaxation * s / ((touching ? kn : 1.0) * dt);
+      double v = touching ? gain * (error + 0.0) : -v0;
+      const bool over = clamp && std::abs(v) > v0;
+      v = over ? std::copysign(v0, v) : v;
+      over_any |= over;
+      tri_vel_[t] = v;
+      tri_stiff_[t] = s > 0.0 ? (touching ? kn * per_area : virtual_stiffness) : 0.0;
+    }
+    clamped = clamped || over_any;
   }
 
   // (3) Node velocities: Eq. 20 (interior, full normal) and Eq. 23 (vertex rings).
@@ -269,6 +286,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
   find_neighbours();  // (and the active triangles of each node)
+  node_sum_.resize(nodes_.size());
+  node_weight_.resize(nodes_.size());
+  if (need_normal) node_normal_.resize(nodes_.size());
+  if (guard) node_deepest_.resize(nodes_.size());
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
   // the sum of its raw weights).
@@ -282,23 +303,41 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     using Weighted = decltype(weighted);
     using Normals = decltype(normals);
     using Guarded = decltype(guarded);
+    // First the sums over each node's triangles, then the inverses of the weight sums side by
+    // side (a division in lanes, not one in every node's chain), then the rest node by node.
+    const std::size_t i_begin = local_node(bottom_, 0), i_end = local_node(top_, np_ - 1) + 1;
+    for (std::size_t i = i_begin; i < i_end; ++i) {
+      const NodeNeighbours& nb = neighbours_[i];
+      double weight_sum = 0.0, deepest = 0.0;
+      Vec3 v{}, normal{};
+      if constexpr (!Weighted::value) weight_sum = nb.tri_count;  // (a sum of ones, exact)
+      for (int q = 0; q < nb.tri_count; ++q) {
+        const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
+        if constexpr (Weighted::value) weight_sum += weights[t];
+        v += tri_push_[t];
+        if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
+        if constexpr (Guarded::value) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
+      }
+      node_sum_[i] = v;
+      node_weight_[i] = weight_sum;
+      if constexpr (Normals::value) node_normal_[i] = normal;
+      if constexpr (Guarded::value) node_deepest_[i] = deepest;
+    }
+    for (std::size_t i = i_begin; i < i_end; ++i) {
+      const double w = node_weight_[i];
+      node_weight_[i] = w > 0.0 ? 1.0 / w : 0.0;
+    }
     for (int k = bottom_; k <= top_; ++k) {
       const bool vertex = k == bottom_ || k == top_;
       for (int j = 0; j < np_; ++j) {
         const std::size_t i = local_node(k, j);
         const NodeNeighbours& nb = neighbours_[i];
-        double weight_sum = 0.0, deepest = 0.0;
-        Vec3 v{}, normal{};
-        if constexpr (!Weighted::value) weight_sum = nb.tri_count;  // (a sum of ones, exact)
-        for (int q = 0; q < nb.tri_count; ++q) {
-          const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-          if constexpr (Weighted::value) weight_sum += weights[t];
-          v += tri_push_[t];
-          if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
-          if constexpr (Guarded::value) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
-        }
-        if (weight_sum > 0.0) {
-          v *= 1.0 / weight_sum;
+        const double inv_weight = node_weight_[i];
+        const double deepest = Guarded::value ? node_deepest_[i] : 0.0;
+        Vec3 v = node_sum_[i];
+        Vec3 normal = Normals::value ? node_normal_[i] : Vec3{};
+        if (inv_weight > 0.0) {
+          v *= inv_weight;
         } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
           v = Vec3{};
           for (int q = 0; q < nb.tri_count; ++q) {

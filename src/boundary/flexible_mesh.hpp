@@ -250,6 +250,11 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<double> tri_vel_;
   std::vector<Vec3> tri_push_;     // control: raw weight x servo velocity x normal
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
+  std::vector<double> tri_force_, tri_kn_;  // WSA servo: each triangle's normal force and sum of kn
+  // control, per node: Eq. 20's sum over its triangles (before the normalisation), the inverse
+  // of their raw weights' sum (0 if none), their vector area, their deepest contact.
+  std::vector<Vec3> node_sum_, node_normal_;
+  std::vector<double> node_weight_, node_deepest_;
   /// node_radius_ (and node_inv_radius_ if `inverses`) of the active nodes.
   void node_radii(const Walls<3>& walls, bool inverses);
   template <class T>

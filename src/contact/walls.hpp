@@ -92,11 +92,12 @@ struct alignas(64) FacePlane {
   std::array<V, 2> weight{};        // weight of node b (c) at x: dot(weight[0] ([1]), x) - weight_offset[0] ([1])
   // Per unit weight squared, the squared distance in the plane from the line of the edge
   // opposite node a (b, c): a point of weight w < 0 lies w^2 edge_scale[k] from that line.
-  // All > 0 for an active triangle of non-zero area; edge_scale[0] = 0 marks any other piece.
+  // All > 0 for an active triangle of non-zero area (0 for any other piece).
   std::array<double, 3> edge_scale{};
 
-  bool valid() const { return edge_scale[0] > 0.0; }
-  void invalidate() { edge_scale[0] = 0.0; }
+  /// An active triangle of non-zero area (read from the first cache line: the servo's).
+  bool valid() const { return area > 0.0; }
+  void invalidate() { area = 0.0, edge_scale[0] = 0.0; }
   /// Signed distance of x from the plane (> 0 outside).
   double height(const V& x) const { return dot(normal, x) - offset; }
   /// A sphere of radius r at height h cannot touch the triangle: farther from its plane than
