@@ -109,6 +109,7 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_stiff_.assign(n_tris, 0.0);
   m.tri_force_.assign(n_tris, 0.0);
   m.tri_kn_.assign(n_tris, 0.0);
+  m.tri_deep_.assign(n_tris, 0.0);
 
   // Eq. 21 normals must point outward (Eq. 10/22 only a check).
   for (std::size_t t = 0; t < n_tris; ++t) {
@@ -226,6 +227,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
   // clamp per triangle would cut the pull of the soft triangles and bias the mean.
   const bool stiff_w = spec_.servo == MeshServo::Triangle && spec_.stiffness_weights;
+  const bool guard = spec_.overlap_guard > 0.0;  // (the guard reads each triangle's deepest contact: tri_deep_)
   ServoSettings piece_servo = servo;
   if (stiff_w) piece_servo.clamp = false;
   bool clamped = false;
@@ -239,6 +241,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         const PieceLoad<3>& l = walls.load(tris_[t]);
         fn += l.normal_force;
         kn += l.kn_sum;
+        if (guard) tri_deep_[t] = l.max_overlap;
       }
       const ServoOutput out = servo_velocity<3>(piece_servo, a > 0.0 ? fn / a : 0.0, a, kn, ctx.dt);
       clamped = clamped || out.clamped;
@@ -253,6 +256,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       const PieceLoad<3>& l = walls.load(tris_[t]);
       tri_force_[t] = l.normal_force;
       tri_kn_[t] = l.kn_sum;
+      tri_deep_[t] = l.max_overlap;
     }
     const double target = piece_servo.target_pa, relaxation = piece_servo.relaxation, dt = ctx.dt;
     const bool clamp = piece_servo.clamp;
@@ -281,7 +285,6 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // read kept the loops below from running several triangles at a time.
   const double* weights = stiff_w ? tri_stiff_.data() : area_w ? tri_area_.data() : nullptr;
   const double v_max = no_contact_speed<3>(servo, ctx.dt);
-  const bool guard = spec_.overlap_guard > 0.0;
   // The node's vector area (its direction only) is read by the projection and the guard,
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
@@ -316,7 +319,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         if constexpr (Weighted::value) weight_sum += weights[t];
         v += tri_push_[t];
         if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
-        if constexpr (Guarded::value) deepest = std::max(deepest, walls.load(tris_[t]).max_overlap);
+        if constexpr (Guarded::value) deepest = std::max(deepest, tri_deep_[t]);
       }
       node_sum_[i] = v;
       node_weight_[i] = weight_sum;

@@ -251,6 +251,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   std::vector<Vec3> tri_push_;     // control: raw weight x servo velocity x normal
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
   std::vector<double> tri_force_, tri_kn_;  // WSA servo: each triangle's normal force and sum of kn
+  std::vector<double> tri_deep_;            // its deepest contact (PieceLoad::max_overlap), for the guard
   // control, per node: Eq. 20's sum over its triangles (before the normalisation), the inverse
   // of their raw weights' sum (0 if none), their vector area, their deepest contact.
   std::vector<Vec3> node_sum_, node_normal_;
