@@ -289,10 +289,12 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
   find_neighbours();  // (and the active triangles of each node)
-  node_sum_.resize(nodes_.size());
-  node_weight_.resize(nodes_.size());
-  if (need_normal) node_normal_.resize(nodes_.size());
-  if (guard) node_deepest_.resize(nodes_.size());
+  if (weights) {  // (the node pass's sums, apart from the rest: below)
+    node_sum_.resize(nodes_.size());
+    node_weight_.resize(nodes_.size());
+    if (need_normal) node_normal_.resize(nodes_.size());
+    if (guard) node_deepest_.resize(nodes_.size());
+  }
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
   // the sum of its raw weights).
@@ -306,39 +308,67 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     using Weighted = decltype(weighted);
     using Normals = decltype(normals);
     using Guarded = decltype(guarded);
-    // First the sums over each node's triangles, then the inverses of the weight sums side by
-    // side (a division in lanes, not one in every node's chain), then the rest node by node.
-    const std::size_t i_begin = local_node(bottom_, 0), i_end = local_node(top_, np_ - 1) + 1;
-    for (std::size_t i = i_begin; i < i_end; ++i) {
-      const NodeNeighbours& nb = neighbours_[i];
-      double weight_sum = 0.0, deepest = 0.0;
+    // A node's sums over its triangles (Eq. 20 before the normalisation, its vector area, its
+    // deepest contact).
+    struct Sums {
       Vec3 v{}, normal{};
-      if constexpr (!Weighted::value) weight_sum = nb.tri_count;  // (a sum of ones, exact)
+      double weight = 0.0, deepest = 0.0;
+    };
+    auto sums = [&](std::size_t i) __attribute__((always_inline)) {
+      const NodeNeighbours& nb = neighbours_[i];
+      Sums o;
+      if constexpr (!Weighted::value) o.weight = nb.tri_count;  // (a sum of ones, exact)
       for (int q = 0; q < nb.tri_count; ++q) {
         const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-        if constexpr (Weighted::value) weight_sum += weights[t];
-        v += tri_push_[t];
-        if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
-        if constexpr (Guarded::value) deepest = std::max(deepest, tri_deep_[t]);
+        if constexpr (Weighted::value) o.weight += weights[t];
+        o.v += tri_push_[t];
+        if constexpr (Normals::value) o.normal += tri_area_[t] * tri_n_[t];
+        if constexpr (Guarded::value) o.deepest = std::max(o.deepest, tri_deep_[t]);
       }
-      node_sum_[i] = v;
-      node_weight_[i] = weight_sum;
-      if constexpr (Normals::value) node_normal_[i] = normal;
-      if constexpr (Guarded::value) node_deepest_[i] = deepest;
-    }
-    for (std::size_t i = i_begin; i < i_end; ++i) {
-      const double w = node_weight_[i];
-      node_weight_[i] = w > 0.0 ? 1.0 / w : 0.0;
+      return o;
+    };
+    const std::size_t i_begin = local_node(bottom_, 0), i_end = local_node(top_, np_ - 1) + 1;
+    if constexpr (Weighted::value) {
+      // The sums of every node first, then the inverses of the weight sums side by side (a
+      // division in lanes, not one in every node's chain of operations), then the rest.
+      for (std::size_t i = i_begin; i < i_end; ++i) {
+        const NodeNeighbours& nb = neighbours_[i];
+        double weight_sum = 0.0, deepest = 0.0;
+        Vec3 v{}, normal{};
+        for (int q = 0; q < nb.tri_count; ++q) {
+          const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
+          weight_sum += weights[t];
+          v += tri_push_[t];
+          if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
+          if constexpr (Guarded::value) deepest = std::max(deepest, tri_deep_[t]);
+        }
+        node_sum_[i] = v;
+        node_weight_[i] = weight_sum;
+        if constexpr (Normals::value) node_normal_[i] = normal;
+        if constexpr (Guarded::value) node_deepest_[i] = deepest;
+      }
+      for (std::size_t i = i_begin; i < i_end; ++i) {
+        const double w = node_weight_[i];
+        node_weight_[i] = w > 0.0 ? 1.0 / w : 0.0;
+      }
     }
     for (int k = bottom_; k <= top_; ++k) {
       const bool vertex = k == bottom_ || k == top_;
       for (int j = 0; j < np_; ++j) {
         const std::size_t i = local_node(k, j);
         const NodeNeighbours& nb = neighbours_[i];
-        const double inv_weight = node_weight_[i];
-        const double deepest = Guarded::value ? node_deepest_[i] : 0.0;
-        Vec3 v = node_sum_[i];
-        Vec3 normal = Normals::value ? node_normal_[i] : Vec3{};
+        Vec3 v, normal;
+        double inv_weight, deepest;
+        if constexpr (Weighted::value) {
+          v = node_sum_[i];
+          normal = Normals::value ? node_normal_[i] : Vec3{};
+          inv_weight = node_weight_[i];
+          deepest = Guarded::value ? node_deepest_[i] : 0.0;
+        } else {  // (node by node: for WRA the passes apart cost more than they saved, 3D preset)
+          const Sums o = sums(i);
+          v = o.v, normal = o.normal, deepest = o.deepest;
+          inv_weight = o.weight > 0.0 ? 1.0 / o.weight : 0.0;
+        }
         if (inv_weight > 0.0) {
           v *= inv_weight;
         } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
