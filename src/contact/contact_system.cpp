@@ -51,7 +51,7 @@ template <int Dim>
 typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<Dim>& p) const {
   Saved s;
   s.build_id = row_id_;
-  s.build_position = pos_at_build_;
+  s.build_position.assign(pos_at_build_.begin(), pos_at_build_.end());
   for (std::size_t e = 0; e < pair_j_.size(); ++e) {  // (the rows, then the patches' pairs)
     const ContactHistory<Dim> h = pair_history(e);
     if (is_zero(h)) continue;
@@ -1108,7 +1108,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   // distances the search found (row.x0: the centre it saw).
   for (WallRow& row : wall_rows_)
     if (row.meshed) certify(row, walls, [&](std::uint32_t e) { return near_rows_[e].distance2; });
-  row_id_ = particles.id;
+  row_id_.assign(particles.id.begin(), particles.id.end());
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;
   extra_begin_ = pair_start_[n];

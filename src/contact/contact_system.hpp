@@ -207,7 +207,7 @@ class ContactSystem {
   /// Restores history; the lists are rebuilt on the next update().
   void restore(Saved s) {
     row_id_ = std::move(s.build_id);
-    pos_at_build_ = std::move(s.build_position);
+    pos_at_build_.assign(s.build_position.begin(), s.build_position.end());
     restored_ = std::move(s);
     has_restored_ = true;
     stale_ = true;
@@ -434,14 +434,14 @@ class ContactSystem {
   std::vector<std::uint32_t> patched_slots_;  // those slots
   PatchPlan patch_plan_;                      // try_patch()'s
 
-  std::vector<V> pos_at_build_;
-  std::vector<double> radius_at_build_;
+  AlignedVector<V> pos_at_build_;
+  AlignedVector<double> radius_at_build_;
   // Own skins (ContactSettings::own_skin_factor), set at each build. A particle that has moved
   // d has used up d s_half / s_i of half the skin, so the check takes the largest of
   // |x - x_build|^2 (s_half / s_i)^2: one multiplication more per particle, and the rule of
   // one skin for all (skin_used_up) then holds for the pairs as it stands.
   std::vector<double> reach_;        // radius plus own skin, per slot (the build's)
-  std::vector<double> skin_weight_;  // (s_half / s_i)^2, per slot
+  AlignedVector<double> skin_weight_;  // (s_half / s_i)^2, per slot
   std::vector<double> node_skin_;    // per node id: its own skin [m]
   std::vector<ParticleId> row_id_;          // identity of each row (slot) at the last build
   std::vector<std::uint32_t> moved_from_;   // refresh(): old slot of each slot, empty: unmoved

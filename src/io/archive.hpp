@@ -34,8 +34,8 @@ class Archive {
       pos_ += sizeof(T);
     }
   }
-  template <class T>
-  void vec(std::vector<T>& v) {
+  template <class T, class A>
+  void vec(std::vector<T, A>& v) {
     std::uint64_t n = v.size();
     pod(n);
     if (mode_ == Mode::Load) {

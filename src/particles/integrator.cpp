@@ -85,8 +85,8 @@ template <class T, int C>
 }
 
 /// The components of vectors [i, ...) as one array of doubles.
-template <int C>
-double* flat(std::vector<Vec<C>>& v, std::size_t i) {
+template <int C, class A>
+double* flat(std::vector<Vec<C>, A>& v, std::size_t i) {
   return reinterpret_cast<double*>(v.data()) + i * C;
 }
 

@@ -15,6 +15,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/aligned.hpp"
 #include "core/types.hpp"
 #include "core/vec.hpp"
 
@@ -25,19 +26,19 @@ struct ParticleStore {
   using V = Vec<Dim>;
   using R = Rot<Dim>;
 
-  std::vector<ParticleId> id;
-  std::vector<MaterialId> material;
-  std::vector<double> radius;       // [m]
-  std::vector<double> mass;         // [kg] (2D: disk of unit thickness)
-  std::vector<double> inertia;      // [kg m^2] about the centre
-  std::vector<V> position;          // [m]
-  std::vector<V> velocity;          // [m/s], at t - dt/2 between steps
-  std::vector<R> omega;             // [rad/s]
-  std::vector<R> rotation;          // [rad], integrated omega (Figs. 20/24)
-  std::vector<V> reference;         // [m], position at the last displacement reset
-  std::vector<V> force;             // [N]
-  std::vector<R> moment;            // [N m]
-  std::vector<int> fixed;           // 1: not integrated (e.g. held during a test)
+  AlignedVector<ParticleId> id;
+  AlignedVector<MaterialId> material;
+  AlignedVector<double> radius;       // [m]
+  AlignedVector<double> mass;         // [kg] (2D: disk of unit thickness)
+  AlignedVector<double> inertia;      // [kg m^2] about the centre
+  AlignedVector<V> position;          // [m]
+  AlignedVector<V> velocity;          // [m/s], at t - dt/2 between steps
+  AlignedVector<R> omega;             // [rad/s]
+  AlignedVector<R> rotation;          // [rad], integrated omega (Figs. 20/24)
+  AlignedVector<V> reference;         // [m], position at the last displacement reset
+  AlignedVector<V> force;             // [N]
+  AlignedVector<R> moment;            // [N m]
+  AlignedVector<int> fixed;           // 1: not integrated (e.g. held during a test)
 
   std::size_t n_local = 0;
 

@@ -70,7 +70,8 @@ std::vector<Vec<Dim>> squeeze(std::uint64_t seed) {
   }
   sim.run(2000);
   EXPECT_GT(sim.walls().load(0).normal_force, 0.0);
-  return sim.particles().position;
+  const auto& x = sim.particles().position;
+  return {x.begin(), x.end()};
 }
 
 template <int Dim>

@@ -76,7 +76,7 @@ Run squeeze(int threads, std::size_t steps, int delayed = -1, bool separate = fa
   Run r;
   const auto& p = sim.particles();
   r.side = side;
-  r.id = p.id;
+  r.id.assign(p.id.begin(), p.id.end());
   r.state.assign(p.size() * (2 * Dim + kRotDim<Dim>), 0.0);
   const std::size_t stride = 2 * Dim + kRotDim<Dim>;
   for (std::size_t i = 0; i < p.size(); ++i) {

@@ -1,0 +1,69 @@
+#pragma once
+// Storage for the arrays the hot loops stream through (the particles' fields), placed so that
+// their layout does not depend on what the heap held before.
+//
+// A std::vector's buffer lands wherever malloc puts it: after glibc's allocator has freed a
+// large block it raises its mmap threshold, and the next arrays of that size come from the
+// heap at any 16-byte offset. Two arrays a pass reads and writes side by side then sit at
+// unrelated offsets in their pages, and a load can wait on an unrelated store whose address
+// agrees in its low 12 bits (4K aliasing). On the project's machine the particles' update,
+// one stream of loads and stores per field, took 0.52 s in one layout and 0.64 s in another
+// (3D paper preset, 1 thread, 7,611 steps), decided by nothing more than the length of the
+// run's paths; on this storage 0.39-0.42 s in every layout tried (engine_bench 3D +1%).
+//
+// Large blocks (64 KiB and more) start on a page plus an offset that steps by seven cache
+// lines from one block to the next (no two fields at the same offset, nor in the same cache
+// set); smaller ones on a cache line.
+#include <cstddef>
+#include <limits>
+#include <new>
+#include <vector>
+
+namespace flexdem {
+
+namespace detail {
+/// Large blocks: a page plus an offset that differs from one block to the next (the k-th
+/// large block at 64 + 448 (k mod 8) bytes: seven cache lines apart), the block's own
+/// address kept just before the pointer handed out. Small ones: a cache line.
+inline std::size_t& large_blocks() {
+  static thread_local std::size_t k = 0;
+  return k;
+}
+inline void* allocate_aligned(std::size_t bytes, bool large) {
+  if (!large) return ::operator new(bytes, std::align_val_t(64));
+  const std::size_t offset = 64 + 448 * (large_blocks()++ % 8);
+  if (bytes > static_cast<std::size_t>(std::numeric_limits<std::ptrdiff_t>::max()) - 4096) throw std::bad_alloc();
+  char* base = static_cast<char*>(::operator new(bytes + offset, std::align_val_t(4096)));
+  char* p = base + offset;
+  reinterpret_cast<void**>(p)[-1] = base;
+  return p;
+}
+inline void free_aligned(void* p, bool large) noexcept {
+  if (!large) return ::operator delete(p, std::align_val_t(64));
+  ::operator delete(reinterpret_cast<void**>(p)[-1], std::align_val_t(4096));
+}
+}  // namespace detail
+
+template <class T>
+struct PageAligned {
+  using value_type = T;
+  static constexpr std::size_t kLarge = 64 * 1024;
+
+  PageAligned() = default;
+  template <class U>
+  constexpr PageAligned(const PageAligned<U>&) noexcept {}
+
+  T* allocate(std::size_t n) { return static_cast<T*>(detail::allocate_aligned(n * sizeof(T), n * sizeof(T) >= kLarge)); }
+  void deallocate(T* p, std::size_t n) noexcept { detail::free_aligned(p, n * sizeof(T) >= kLarge); }
+
+  template <class U>
+  friend constexpr bool operator==(const PageAligned&, const PageAligned<U>&) noexcept {
+    return true;
+  }
+};
+
+/// A std::vector on PageAligned storage.
+template <class T>
+using AlignedVector = std::vector<T, PageAligned<T>>;
+
+}  // namespace flexdem
