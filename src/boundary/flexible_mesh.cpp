@@ -330,7 +330,8 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     const std::size_t i_begin = local_node(bottom_, 0), i_end = local_node(top_, np_ - 1) + 1;
     if constexpr (Weighted::value) {
       // The sums of every node first, then the inverses of the weight sums side by side (a
-      // division in lanes, not one in every node's chain of operations), then the rest.
+      // division in lanes, not one in every node's chain of operations), then the rest. (The
+      // sums written out: through sums() micro_bench's WSA step ran 0.7 us slower.)
       for (std::size_t i = i_begin; i < i_end; ++i) {
         const NodeNeighbours& nb = neighbours_[i];
         double weight_sum = 0.0, deepest = 0.0;
