@@ -51,7 +51,7 @@ template <int Dim>
 typename ContactSystem<Dim>::Saved ContactSystem<Dim>::save(const ParticleStore<Dim>& p) const {
   Saved s;
   s.build_id = row_id_;
-  s.build_position.assign(pos_at_build_.begin(), pos_at_build_.end());
+  s.build_position = pos_at_build_;
   for (std::size_t e = 0; e < pair_j_.size(); ++e) {  // (the rows, then the patches' pairs)
     const ContactHistory<Dim> h = pair_history(e);
     if (is_zero(h)) continue;

@@ -196,7 +196,7 @@ class ContactSystem {
   struct Saved {
     // The last build's identity and position of each slot (the next build's own skins).
     std::vector<ParticleId> build_id;
-    std::vector<V> build_position;
+    AlignedVector<V> build_position;  // (pos_at_build_'s storage: moved, not copied)
     std::vector<ParticleId> pair_a, pair_b;
     std::vector<ContactHistory<Dim>> pair_hist;
     std::vector<ParticleId> wall_particle;
@@ -207,7 +207,7 @@ class ContactSystem {
   /// Restores history; the lists are rebuilt on the next update().
   void restore(Saved s) {
     row_id_ = std::move(s.build_id);
-    pos_at_build_.assign(s.build_position.begin(), s.build_position.end());
+    pos_at_build_ = std::move(s.build_position);
     restored_ = std::move(s);
     has_restored_ = true;
     stale_ = true;
