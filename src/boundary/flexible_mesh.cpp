@@ -105,7 +105,7 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
   m.tri_n_.assign(n_tris, Vec3{});
   m.tri_area_.assign(n_tris, 0.0);
   m.tri_vel_.assign(n_tris, 0.0);
-  m.tri_push_.assign(n_tris, Vec3{});
+  m.tri_push_.assign(3 * n_tris, 0.0);
   m.tri_stiff_.assign(n_tris, 0.0);
   m.tri_force_.assign(n_tris, 0.0);
   m.tri_kn_.assign(n_tris, 0.0);
@@ -197,12 +197,11 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // chain of square roots and divisions through a node's velocity): the ring means read them,
   // limit_node_offset reads each node's for its six neighbours, and a node's radial direction is
   // its horizontal position times the inverse (the nodes do not move until the walls advance).
-  const bool ring = spec_.servo == MeshServo::Ring;
   const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
   const bool inverses = limit || spec_.radial_nodes;
-  if (ring || inverses) node_radii(walls, inverses);
+  if (spec_.servo == MeshServo::Ring || inverses) node_radii(walls, inverses);
   // Ring means (heights, radii) of the active node rings: the frustum areas of WRA.
-  if (ring)
+  if (spec_.servo == MeshServo::Ring)
     for (int k = bottom_; k <= top_; ++k)
       ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)],
                  node_radius_.data());
@@ -212,17 +211,21 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // are now (found here only where it did not run). The area is also WSA's S: Heron's area
   // (SPEC, p = (a + b + c) / 2) is the same number, found as |(b - a) x (c - a)| / 2.
   const std::vector<FacePlane<3>>& faces = walls.face_planes();
-  for (std::size_t t = t_begin; t < t_end; ++t) {
+  std::uint64_t inverted_now = 0;
+  auto orient = [&](std::size_t t) __attribute__((always_inline)) {
     const FacePlane<3>& f = faces[tris_[t]];
     // Inverted: the outward normal points towards the axis (at node a; every point of the
     // plane has normal . x = offset, so the horizontal part is offset - n_z a_z).
     const double a_z = walls.node_position(nodes_[tri_nodes_[t][0]])[2];
     const bool has_area = f.valid();
     const bool inverted = has_area && f.offset - f.normal[2] * a_z < 0.0;
-    tri_n_[t] = has_area ? (inverted ? -f.normal : f.normal) : Vec3{};
+    const Vec3 n = has_area ? (inverted ? -f.normal : f.normal) : Vec3{};
+    tri_n_[t] = n;
     tri_area_[t] = has_area ? f.area : 0.0;
-    inverted_pieces += inverted ? 1 : 0;
-  }
+    inverted_now += inverted ? 1 : 0;
+    return n;
+  };
+  for (std::size_t t = t_begin; t < t_end; ++t) orient(t);
 
   // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
   // clamp per triangle would cut the pull of the soft triangles and bias the mean.
@@ -231,6 +234,9 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   ServoSettings piece_servo = servo;
   if (stiff_w) piece_servo.clamp = false;
   bool clamped = false;
+  const std::size_t n_tri = tris_.size(), n_node = nodes_.size();
+  tri_push_.resize(3 * n_tri);
+  double* const push = tri_push_.data();
   if (spec_.servo == MeshServo::Ring) {
     for (int k = bottom_; k < top_; ++k) {
       const std::size_t ku = static_cast<std::size_t>(k);
@@ -289,87 +295,170 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
   find_neighbours();  // (and the active triangles of each node)
-  if (weights) {  // (the node pass's sums, apart from the rest: below)
-    node_sum_.resize(nodes_.size());
-    node_weight_.resize(nodes_.size());
-    if (need_normal) node_normal_.resize(nodes_.size());
-    if (guard) node_deepest_.resize(nodes_.size());
-  }
+  node_sum_.resize(3 * n_node);
+  node_weight_.resize(n_node);
+  if (need_normal) node_normal_.resize(n_node);
+  if (guard) node_deepest_.resize(n_node);
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
-  // the sum of its raw weights).
-  if (weights)
-    for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = (weights[t] * tri_vel_[t]) * tri_n_[t];
-  else
-    for (std::size_t t = t_begin; t < t_end; ++t) tri_push_[t] = tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
+  // the sum of its raw weights). By component, so that a run of nodes reads a run of them.
+  auto push_terms = [&](auto weighted) {
+    for (std::size_t t = t_begin; t < t_end; ++t) {
+      const Vec3 p = decltype(weighted)::value ? (weights[t] * tri_vel_[t]) * tri_n_[t] : tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
+      for (std::size_t c = 0; c < 3; ++c) push[c * n_tri + t] = p[c];
+    }
+  };
+  if (weights) push_terms(std::true_type{});
+  else push_terms(std::false_type{});
   // The node loop for each choice of weights, normals and guard (their tests out of the loop
   // over a node's triangles: the compiler did not take them out).
   auto node_pass = [&](auto weighted, auto normals, auto guarded) {
     using Weighted = decltype(weighted);
     using Normals = decltype(normals);
     using Guarded = decltype(guarded);
-    // A node's sums over its triangles (Eq. 20 before the normalisation, its vector area, its
-    // deepest contact).
-    struct Sums {
-      Vec3 v{}, normal{};
-      double weight = 0.0, deepest = 0.0;
-    };
-    auto sums = [&](std::size_t i) __attribute__((always_inline)) {
-      const NodeNeighbours& nb = neighbours_[i];
-      Sums o;
-      if constexpr (!Weighted::value) o.weight = nb.tri_count;  // (a sum of ones, exact)
-      for (int q = 0; q < nb.tri_count; ++q) {
-        const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-        if constexpr (Weighted::value) o.weight += weights[t];
-        o.v += tri_push_[t];
-        if constexpr (Normals::value) o.normal += tri_area_[t] * tri_n_[t];
-        if constexpr (Guarded::value) o.deepest = std::max(o.deepest, tri_deep_[t]);
-      }
-      return o;
-    };
     const std::size_t i_begin = local_node(bottom_, 0), i_end = local_node(top_, np_ - 1) + 1;
-    if constexpr (Weighted::value) {
-      // The sums of every node first, then the inverses of the weight sums side by side (a
-      // division in lanes, not one in every node's chain of operations), then the rest. (The
-      // sums written out: through sums() micro_bench's WSA step ran 0.7 us slower.)
-      for (std::size_t i = i_begin; i < i_end; ++i) {
-        const NodeNeighbours& nb = neighbours_[i];
-        double weight_sum = 0.0, deepest = 0.0;
-        Vec3 v{}, normal{};
-        for (int q = 0; q < nb.tri_count; ++q) {
-          const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
-          weight_sum += weights[t];
-          v += tri_push_[t];
-          if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
-          if constexpr (Guarded::value) deepest = std::max(deepest, tri_deep_[t]);
+    double* const sum = node_sum_.data();
+    // The sums of every node first (Eq. 20 before the normalisation, the raw weights, the
+    // vector area, the deepest contact), each in its node's order of triangles: the runs' in
+    // lanes (not with the vector area), the others one by one; then the inverses of the weight
+    // sums side by side; then the rest node by node.
+    constexpr bool kRuns = !Normals::value && simd::kWidth > 1;
+    if constexpr (kRuns) {
+      using T = simd::wide;
+      for (const NodeRun& run : runs_) {
+        T s[3] = {simd::splat<T>(0.0), simd::splat<T>(0.0), simd::splat<T>(0.0)};
+        T weight = simd::splat<T>(Weighted::value ? 0.0 : static_cast<double>(run.count));  // (a sum of ones, exact)
+        T deepest = simd::splat<T>(0.0);
+        for (int q = 0; q < run.count; ++q) {
+          const std::size_t t = run.tri[static_cast<std::size_t>(q)];
+          for (std::size_t c = 0; c < 3; ++c) s[c] += simd::load<T>(push + c * n_tri + t);
+          if constexpr (Weighted::value) weight += simd::load<T>(weights + t);
+          if constexpr (Guarded::value) {
+            const T d = simd::load<T>(tri_deep_.data() + t);
+            deepest = simd::select(deepest < d, d, deepest);  // std::max(deepest, d)
+          }
         }
-        node_sum_[i] = v;
-        node_weight_[i] = weight_sum;
-        if constexpr (Normals::value) node_normal_[i] = normal;
-        if constexpr (Guarded::value) node_deepest_[i] = deepest;
-      }
-      for (std::size_t i = i_begin; i < i_end; ++i) {
-        const double w = node_weight_[i];
-        node_weight_[i] = w > 0.0 ? 1.0 / w : 0.0;
+        for (std::size_t c = 0; c < 3; ++c) simd::store(sum + c * n_node + run.first, s[c]);
+        simd::store(node_weight_.data() + run.first, weight);
+        if constexpr (Guarded::value) simd::store(node_deepest_.data() + run.first, deepest);
       }
     }
+    for (std::size_t i = i_begin; i < i_end; ++i) {
+      if (kRuns && in_run_[i]) continue;
+      const NodeNeighbours& nb = neighbours_[i];
+      double weight_sum = Weighted::value ? 0.0 : static_cast<double>(nb.tri_count), deepest = 0.0;
+      Vec3 v{}, normal{};
+      for (int q = 0; q < nb.tri_count; ++q) {
+        const std::uint32_t t = nb.tri[static_cast<std::size_t>(q)];
+        if constexpr (Weighted::value) weight_sum += weights[t];
+        for (std::size_t c = 0; c < 3; ++c) v[c] += push[c * n_tri + t];
+        if constexpr (Normals::value) normal += tri_area_[t] * tri_n_[t];
+        if constexpr (Guarded::value) deepest = std::max(deepest, tri_deep_[t]);
+      }
+      for (std::size_t c = 0; c < 3; ++c) sum[c * n_node + i] = v[c];
+      node_weight_[i] = weight_sum;
+      if constexpr (Normals::value) node_normal_[i] = normal;
+      if constexpr (Guarded::value) node_deepest_[i] = deepest;
+    }
+    for (std::size_t i = i_begin; i < i_end; ++i) {
+      const double w = node_weight_[i];
+      node_weight_[i] = w > 0.0 ? 1.0 / w : 0.0;
+    }
+    // Interior nodes simd::kWidth at a time where every lane is an ordinary case (a radial
+    // normal or none, every raw weight sum above zero, as many neighbours in each lane): each
+    // lane the IEEE operations of the node's own pass below, so the same bits; false where a
+    // lane is not such a case (the pass below then takes those nodes one by one).
+    const bool lanes_apply = simd::kWidth > 1 && !Normals::value && (spec_.radial_nodes || !spec_.project_normal);
+    auto node_lanes = [&](std::size_t i0) __attribute__((always_inline)) {
+      using T = simd::wide;
+      constexpr int L = simd::kWidth;
+      const T zero = simd::splat<T>(0.0);
+      const T inv_weight = simd::load<T>(node_weight_.data() + i0);
+      if (simd::any(inv_weight <= zero)) return false;
+      const int n_nb = neighbours_[i0].count;
+      for (int l = 1; l < L; ++l)
+        if (neighbours_[i0 + static_cast<std::size_t>(l)].count != n_nb) return false;
+      if (n_nb == 0 && limit && spec_.node_offset > 0.0) return false;
+      T v[3];
+      for (std::size_t c = 0; c < 3; ++c) v[c] = simd::load<T>(sum + c * n_node + i0) * inv_weight;
+      auto dot3 = [&](const T* a, const T* b) __attribute__((always_inline)) {
+        T d = zero;
+        for (int c = 0; c < 3; ++c) d += a[c] * b[c];
+        return d;
+      };
+      T normal[3] = {zero, zero, zero};
+      T inv_r = zero;
+      if (spec_.radial_nodes) {
+        inv_r = simd::load<T>(node_inv_radius_.data() + i0);
+        for (int c = 0; c < 2; ++c)
+          normal[c] = inv_r * simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
+        normal[2] = inv_r * zero;
+        if (spec_.project_normal) {
+          const T d = dot3(v, normal);
+          for (int c = 0; c < 3; ++c) v[c] = d * normal[c];
+        }
+      }
+      if (stiff_w && servo.clamp) {
+        const T s2 = dot3(v, v);
+        const auto over = s2 > simd::splat<T>(v_max * v_max);
+        if (simd::any(over)) {
+          const T scale = simd::splat<T>(v_max) / simd::sqrt(s2);
+          for (int c = 0; c < 3; ++c) v[c] = simd::select(over, v[c] * scale, v[c]);
+          clamped = true;
+        }
+      }
+      auto held = zero < zero;  // (all false)
+      if constexpr (Guarded::value) {
+        held = simd::load<T>(node_deepest_.data() + i0) > simd::splat<T>(spec_.overlap_guard);
+        const auto stop = held & (dot3(v, normal) < zero);
+        for (int c = 0; c < 3; ++c) v[c] = simd::select(stop, zero, v[c]);
+        for (int l = 0; l < L; ++l) guarded_steps += simd::test(stop, l) ? 1 : 0;
+      }
+      if (limit && spec_.node_offset > 0.0) {  // limit_node_offset of an interior node, in lanes
+        T r_mean = zero;
+        for (int q = 0; q < n_nb; ++q)
+          r_mean += simd::make<T>([&](int l) {
+            return node_radius_[neighbours_[i0 + static_cast<std::size_t>(l)].node[static_cast<std::size_t>(q)]];
+          });
+        r_mean *= simd::splat<T>(1.0 / n_nb);
+        const T r = simd::load<T>(node_radius_.data() + i0);
+        const T r_lo = r_mean - simd::splat<T>(spec_.node_offset), r_hi = r_mean + simd::splat<T>(spec_.node_offset);
+        T e[3] = {zero, zero, inv_r * zero};
+        for (int c = 0; c < 2; ++c)
+          e[c] = inv_r * simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
+        const T vr = dot3(v, e);
+        const T inv_dt = simd::splat<T>(1.0 / ctx.dt);
+        const T lo = (r_lo - r) * inv_dt, hi = (r_hi - r) * inv_dt;
+        const T bounded = simd::select(vr < lo, lo, simd::select(hi < vr, hi, vr));  // std::clamp(vr, lo, hi)
+        const T abs_vr = simd::select(vr < zero, -vr, vr);
+        const T vm = simd::splat<T>(v_max);
+        const T cap = simd::select(abs_vr < vm, vm, abs_vr);                           // std::max(|vr|, v_max)
+        const T floor = simd::select(held, simd::select(zero < vr, zero, vr), -cap);    // may go in: -cap, else min(vr, 0)
+        const T b2 = simd::select(bounded < floor, floor, simd::select(cap < bounded, cap, bounded));
+        const auto changed = (r > zero) & (bounded != vr) & (b2 != vr);
+        const T dv = b2 - vr;
+        for (int c = 0; c < 3; ++c) v[c] = simd::select(changed, v[c] + e[c] * dv, v[c]);
+        for (int l = 0; l < L; ++l) offset_limited_steps += simd::test(changed, l) ? 1 : 0;
+      }
+      for (int l = 0; l < L; ++l)
+        walls.node_velocity(nodes_[i0 + static_cast<std::size_t>(l)]) =
+            Vec3{{simd::lane(v[0], l), simd::lane(v[1], l), simd::lane(v[2], l)}};
+      return true;
+    };
     for (int k = bottom_; k <= top_; ++k) {
       const bool vertex = k == bottom_ || k == top_;
-      for (int j = 0; j < np_; ++j) {
-        const std::size_t i = local_node(k, j);
-        const NodeNeighbours& nb = neighbours_[i];
-        Vec3 v, normal;
-        double inv_weight, deepest;
-        if constexpr (Weighted::value) {
-          v = node_sum_[i];
-          normal = Normals::value ? node_normal_[i] : Vec3{};
-          inv_weight = node_weight_[i];
-          deepest = Guarded::value ? node_deepest_[i] : 0.0;
-        } else {  // (node by node: for WRA the passes apart cost more than they saved, 3D preset)
-          const Sums o = sums(i);
-          v = o.v, normal = o.normal, deepest = o.deepest;
-          inv_weight = o.weight > 0.0 ? 1.0 / o.weight : 0.0;
+      const std::size_t ring_begin = static_cast<std::size_t>(k) * static_cast<std::size_t>(np_);
+      const std::size_t ring_end = ring_begin + static_cast<std::size_t>(np_);
+      for (std::size_t i = ring_begin; i < ring_end; ++i) {  // (local_node(k, j) without its wrap)
+        if (lanes_apply && !vertex && i + simd::kWidth <= ring_end && node_lanes(i)) {
+          i += simd::kWidth - 1;
+          continue;
         }
+        const NodeNeighbours& nb = neighbours_[i];
+        Vec3 v{{sum[i], sum[n_node + i], sum[2 * n_node + i]}};
+        Vec3 normal = Normals::value ? node_normal_[i] : Vec3{};
+        const double inv_weight = node_weight_[i];
+        const double deepest = Guarded::value ? node_deepest_[i] : 0.0;
         if (inv_weight > 0.0) {
           v *= inv_weight;
         } else if (nb.tri_count > 0) {  // every raw weight zero (stiffness weights): the plain mean
@@ -425,6 +514,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   if (weights) with_normals(std::true_type{});
   else with_normals(std::false_type{});
   if (clamped) ++clamped_steps;
+  inverted_pieces += inverted_now;
 }
 
 void FlexibleMesh::find_neighbours() {
@@ -445,6 +535,33 @@ void FlexibleMesh::find_neighbours() {
       }
     }
   }
+  // The runs (lanes of simd::kWidth nodes of one node ring, their q-th triangles side by side).
+  constexpr int L = simd::kWidth;
+  runs_.clear();
+  in_run_.assign(nodes_.size(), 0);
+  for (int k = bottom_; L > 1 && k <= top_; ++k)
+    for (int j = 0; j + L <= np_;) {
+      const std::size_t i = local_node(k, j);
+      const NodeNeighbours& n0 = neighbours_[i];
+      bool side_by_side = n0.tri_count > 0;
+      for (int l = 1; l < L && side_by_side; ++l) {
+        const NodeNeighbours& nl = neighbours_[i + static_cast<std::size_t>(l)];
+        side_by_side = nl.tri_count == n0.tri_count;
+        for (int q = 0; q < n0.tri_count && side_by_side; ++q)
+          side_by_side = nl.tri[static_cast<std::size_t>(q)] == n0.tri[static_cast<std::size_t>(q)] + static_cast<std::uint32_t>(l);
+      }
+      if (!side_by_side) {
+        ++j;
+        continue;
+      }
+      NodeRun run;
+      run.first = static_cast<std::uint32_t>(i);
+      run.count = n0.tri_count;
+      run.tri = n0.tri;
+      runs_.push_back(run);
+      for (int l = 0; l < L; ++l) in_run_[i + static_cast<std::size_t>(l)] = 1;
+      j += L;
+    }
   rings_found_ = {bottom_, top_};
 }
 
@@ -534,8 +651,8 @@ void FlexibleMesh::after_move(Walls<3>& walls, const StepContext& ctx) {
   const double zt = walls.plane_of(platens.top).point[2];
   // Vertex rings ride on the platens.
   for (int k : {bottom_, top_})
-    for (int j = 0; j < np_; ++j) {
-      const NodeId n = nodes_[local_node(k, j)];
+    for (std::size_t i = static_cast<std::size_t>(k * np_); i < static_cast<std::size_t>((k + 1) * np_); ++i) {
+      const NodeId n = nodes_[i];
       Vec3 x = walls.node_position(n);
       if (x[2] != (k == bottom_ ? zb : zt)) {
         x[2] = k == bottom_ ? zb : zt;
@@ -544,8 +661,8 @@ void FlexibleMesh::after_move(Walls<3>& walls, const StepContext& ctx) {
     }
   // Protruding nodes: a whole node ring is promoted if one of its nodes reached its platen.
   const auto crossed = [&](int k, bool top) {
-    for (int j = 0; j < np_; ++j) {
-      const double z = walls.node_position(nodes_[local_node(k, j)])[2];
+    for (std::size_t i = static_cast<std::size_t>(k * np_); i < static_cast<std::size_t>((k + 1) * np_); ++i) {
+      const double z = walls.node_position(nodes_[i])[2];
       if (top ? z >= zt - spec_.promote_gap : z <= zb + spec_.promote_gap) return true;
     }
     return false;

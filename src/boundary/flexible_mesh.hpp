@@ -244,17 +244,29 @@ class FlexibleMesh final : public LateralBoundary<3> {
     std::uint8_t other_ring = 0;  // bit q: node[q] lies in another node ring
   };
   std::vector<NodeNeighbours> neighbours_;
+  // Runs of simd::kWidth nodes side by side in one node ring whose q-th triangles are as many
+  // triangles side by side, from tri[q] on (the same count for each): their sums in lanes, each
+  // lane in its node's order. Found with neighbours_; in_run_: a node's sums are a run's.
+  struct NodeRun {
+    std::uint32_t first = 0;  // local node of the first lane
+    std::uint8_t count = 0;   // triangles per node
+    std::array<std::uint32_t, 6> tri{};
+  };
+  std::vector<NodeRun> runs_;
+  std::vector<std::uint8_t> in_run_;
   std::array<int, 2> rings_found_{-1, -1};
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;
   std::vector<double> tri_vel_;
-  std::vector<Vec3> tri_push_;     // control: raw weight x servo velocity x normal
+  std::vector<double> tri_push_;   // control: raw weight x servo velocity x normal, component c of t at c * tris + t
   std::vector<double> tri_stiff_;  // WSA stiffness weights: sum kn / S per triangle
   std::vector<double> tri_force_, tri_kn_;  // WSA servo: each triangle's normal force and sum of kn
   std::vector<double> tri_deep_;            // its deepest contact (PieceLoad::max_overlap), for the guard
-  // control, per node: Eq. 20's sum over its triangles (before the normalisation), the inverse
-  // of their raw weights' sum (0 if none), their vector area, their deepest contact.
-  std::vector<Vec3> node_sum_, node_normal_;
+  // control, per node: Eq. 20's sum over its triangles (before the normalisation; component c
+  // of node i at c * nodes + i), the inverse of their raw weights' sum (0 if none), their
+  // vector area, their deepest contact.
+  std::vector<double> node_sum_;
+  std::vector<Vec3> node_normal_;
   std::vector<double> node_weight_, node_deepest_;
   /// node_radius_ (and node_inv_radius_ if `inverses`) of the active nodes.
   void node_radii(const Walls<3>& walls, bool inverses);

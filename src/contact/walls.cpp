@@ -9,6 +9,26 @@
 
 namespace flexdem {
 
+namespace {
+
+/// The largest of x and 0, in lanes (exact: the same value as a running std::max from 0).
+double largest(const std::vector<double>& x) {
+  using T = simd::wide;
+  constexpr std::size_t L = simd::kWidth;
+  T m = simd::splat<T>(0.0);
+  std::size_t i = 0;
+  for (; i + L <= x.size(); i += L) {
+    const T v = simd::load<T>(x.data() + i);
+    m = simd::select(m < v, v, m);
+  }
+  double out = 0.0;
+  for (std::size_t l = 0; l < L; ++l) out = std::max(out, simd::lane(m, static_cast<int>(l)));
+  for (; i < x.size(); ++i) out = std::max(out, x[i]);
+  return out;
+}
+
+}  // namespace
+
 template <int Dim>
 PieceId Walls<Dim>::push_piece(PieceKind kind, std::uint32_t index, std::uint16_t group, std::uint16_t material) {
   Piece<Dim> piece;
@@ -68,7 +88,6 @@ void Walls<Dim>::advance(double dt) {
   ++geometry_epoch_;
   for (auto& pl : planes_) pl.point += pl.velocity * dt;
   for (auto& c : cylinders_) c.radius += c.radial_velocity * dt;
-  for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
   if (plane_ref_.size() != planes_.size() || cylinder_ref_.size() != cylinders_.size() ||
       node_ref_.size() != node_pos_.size()) {
     // Pieces added since the last reset (no rebuild yet): the path-length bound, as a fallback.
@@ -78,6 +97,7 @@ void Walls<Dim>::advance(double dt) {
     for (const auto& v : node_vel_) m2 = std::max(m2, norm2(v));
     max_motion_ += std::sqrt(m2) * dt;
     rigid_motion_ = max_motion_;
+    for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
     node_disp_.clear();
     piece_motion_fresh_ = false;
     return;
@@ -85,11 +105,11 @@ void Walls<Dim>::advance(double dt) {
   double d2 = 0.0, dr = 0.0, dn = 0.0;
   for (std::size_t k = 0; k < planes_.size(); ++k) d2 = std::max(d2, norm2(planes_[k].point - plane_ref_[k]));
   for (std::size_t k = 0; k < cylinders_.size(); ++k) dr = std::max(dr, std::abs(cylinders_[k].radius - cylinder_ref_[k]));
+  // (Loops the compiler runs in lanes: the largest apart, a reduction it leaves alone.)
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
   node_disp_.resize(node_pos_.size());
-  for (std::size_t n = 0; n < node_pos_.size(); ++n) {
-    node_disp_[n] = node_displacement(static_cast<NodeId>(n));
-    dn = std::max(dn, node_disp_[n]);
-  }
+  for (std::size_t n = 0; n < node_pos_.size(); ++n) node_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_ref_[n]));  // node_displacement(n)
+  dn = largest(node_disp_);
   // (the square root of the largest square is the largest root: max_motion_ as before)
   rigid_motion_ = std::max({rigid_motion_, std::sqrt(d2), dr});
   max_motion_ = std::max({max_motion_, rigid_motion_, dn});
@@ -122,8 +142,7 @@ void Walls<Dim>::refresh_piece_motion() {
     for (std::size_t n = 0; n < node_pos_.size(); ++n) cert_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_cert_ref_[n]));
   }
   const std::vector<double>& disp = own_ref ? cert_disp_ : node_disp_;
-  mesh_motion_ = 0.0;
-  for (const double d : disp) mesh_motion_ = std::max(mesh_motion_, d);
+  mesh_motion_ = largest(disp);
   piece_motion_.resize(pieces_.size());
   for (std::size_t p = 0; p < pieces_.size(); ++p) {
     const Piece<Dim>& pc = pieces_[p];

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -509,6 +510,90 @@ TEST(FlexibleMesh, ANodeStaysWithinTheOffsetLimitOfItsNeighboursAndNeverGoesInAg
       }
     }
   }
+}
+
+TEST(FlexibleMesh, StabilisedWsaNodeVelocitiesAreTheNodeByNodeFormulasOnARoughLoadedMesh) {
+  // Every interior node of a roughened mesh under random loads against the node-by-node
+  // formulas written out here (the pass runs most nodes in lanes): Eq. 20 with stiffness
+  // weights, along the node's own radius, the clamp at the no-contact speed, the overlap guard
+  // and the offset limit. The loads and the roughness make each of those act on some nodes.
+  FlexibleMeshSpec s = paper_spec();
+  s.servo = MeshServo::Triangle;
+  s.project_normal = true;
+  s.stiffness_weights = true;
+  s.radial_nodes = true;
+  s.overlap_guard = 0.5;
+  s.node_offset = 0.6;
+  Rig rig(s);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (NodeId n : rig.mesh.nodes()) {  // radii within +-1 m (the limit is 0.6 m)
+    const Vec3 x = rig.walls.node_position(n);
+    const double r = std::hypot(x[0], x[1]);
+    rig.walls.set_node_position(n, Vec3{{x[0], x[1], 0.0}} * ((r + 2.0 * u(rng) - 1.0) / r) + Vec3{{0, 0, x[2]}});
+  }
+  rig.control();  // (the areas of the roughened mesh)
+  const ServoSettings sv = servo_settings();
+  for (std::size_t t = 0; t < rig.mesh.triangles().size(); ++t) {
+    PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+    const double pick = u(rng);
+    l = PieceLoad<3>{};
+    if (pick < 0.2) continue;  // no contact: inward at the no-contact speed
+    l.normal_force = (0.5 + u(rng)) * sv.target_pa * rig.mesh.triangle_areas()[t];
+    const int ring = rig.mesh.ring_of_triangle(t);
+    l.kn_sum = (ring == 3 || ring == 4 ? 1e4 : 1e8) * (0.5 + u(rng));  // soft rings: node ring 4 fast, clamped
+    l.max_overlap = pick > 0.9 ? 0.8 : 0.1;                // deep ones: the guard
+  }
+  rig.control();
+  const std::uint64_t guarded = rig.mesh.guarded_steps, limited = rig.mesh.offset_limited_steps;
+  const double v0 = no_contact_speed();
+  std::size_t clamped = 0;
+  for (int k = 1; k < 15; ++k)
+    for (int j = 0; j < 30; ++j) {
+      const auto ln = static_cast<std::uint32_t>(k * 30 + j);
+      const auto tris = triangles_at(rig.mesh, ln);
+      ASSERT_EQ(tris.size(), 6u);
+      Vec3 v{};
+      double weight = 0.0, deepest = 0.0;
+      std::set<std::uint32_t> around;
+      for (std::size_t t : tris) {
+        const PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+        const double area = rig.mesh.triangle_areas()[t];
+        const double w = l.kn_sum > 0.0 ? l.kn_sum / area : sv.kn_wall / (sv.d50 * sv.d50);
+        v += (w * rig.mesh.triangle_velocities()[t]) * rig.mesh.triangle_normals()[t];
+        weight += w;
+        deepest = std::max(deepest, l.max_overlap);
+        for (std::uint32_t q : rig.mesh.triangle_nodes(t))
+          if (q != ln) around.insert(q);
+      }
+      v *= 1.0 / weight;
+      const Vec3 x = rig.walls.node_position(rig.mesh.nodes()[ln]);
+      const double r = std::hypot(x[0], x[1]);
+      const Vec3 e{{x[0] / r, x[1] / r, 0.0}};
+      v = dot(v, e) * e;
+      if (norm(v) > v0) {
+        v *= v0 / norm(v);
+        ++clamped;
+      }
+      const bool held = deepest > s.overlap_guard;
+      if (held && dot(v, e) < 0.0) v = Vec3{};
+      double r_mean = 0.0;
+      for (std::uint32_t q : around) {
+        const Vec3& y = rig.walls.node_position(rig.mesh.nodes()[q]);
+        r_mean += std::hypot(y[0], y[1]) / static_cast<double>(around.size());
+      }
+      const double vr = dot(v, e), lo = (r_mean - s.node_offset - r) / kDt, hi = (r_mean + s.node_offset - r) / kDt;
+      double bounded = std::clamp(vr, lo, hi);
+      const double cap = std::max(std::abs(vr), v0);
+      bounded = std::clamp(bounded, held ? std::min(vr, 0.0) : -cap, cap);
+      v += (bounded - vr) * e;
+      const Vec3 got = rig.walls.node_velocity(rig.mesh.nodes()[ln]);
+      for (int c = 0; c < 3; ++c)
+        EXPECT_NEAR(got[c], v[c], 1e-9 * v0) << "node (" << k << ", " << j << ") component " << c;
+    }
+  EXPECT_GT(clamped, 10u);
+  EXPECT_GT(guarded, 10u);
+  EXPECT_GT(limited, 10u);
 }
 
 /// Vertex node (k, j) put out from the mean radius of its two neighbours in node ring `next`
