@@ -211,21 +211,19 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // are now (found here only where it did not run). The area is also WSA's S: Heron's area
   // (SPEC, p = (a + b + c) / 2) is the same number, found as |(b - a) x (c - a)| / 2.
   const std::vector<FacePlane<3>>& faces = walls.face_planes();
-  std::uint64_t inverted_now = 0;
-  auto orient = [&](std::size_t t) __attribute__((always_inline)) {
+  std::uint64_t inverted = 0;  // (summed here, not in the member: no store in the loop)
+  for (std::size_t t = t_begin; t < t_end; ++t) {
     const FacePlane<3>& f = faces[tris_[t]];
     // Inverted: the outward normal points towards the axis (at node a; every point of the
     // plane has normal . x = offset, so the horizontal part is offset - n_z a_z).
     const double a_z = walls.node_position(nodes_[tri_nodes_[t][0]])[2];
     const bool has_area = f.valid();
-    const bool inverted = has_area && f.offset - f.normal[2] * a_z < 0.0;
-    const Vec3 n = has_area ? (inverted ? -f.normal : f.normal) : Vec3{};
-    tri_n_[t] = n;
+    const bool flip = has_area && f.offset - f.normal[2] * a_z < 0.0;
+    tri_n_[t] = has_area ? (flip ? -f.normal : f.normal) : Vec3{};
     tri_area_[t] = has_area ? f.area : 0.0;
-    inverted_now += inverted ? 1 : 0;
-    return n;
-  };
-  for (std::size_t t = t_begin; t < t_end; ++t) orient(t);
+    inverted += flip ? 1 : 0;
+  }
+  inverted_pieces += inverted;
 
   // (1) Piece servo velocities. Stiffness-weighted WSA clamps the node speeds instead: a
   // clamp per triangle would cut the pull of the soft triangles and bias the mean.
@@ -234,9 +232,6 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   ServoSettings piece_servo = servo;
   if (stiff_w) piece_servo.clamp = false;
   bool clamped = false;
-  const std::size_t n_tri = tris_.size(), n_node = nodes_.size();
-  tri_push_.resize(3 * n_tri);
-  double* const push = tri_push_.data();
   if (spec_.servo == MeshServo::Ring) {
     for (int k = bottom_; k < top_; ++k) {
       const std::size_t ku = static_cast<std::size_t>(k);
@@ -295,6 +290,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // unless the node's own horizontal radius stands in for it.
   const bool need_normal = (spec_.project_normal || guard) && !spec_.radial_nodes;
   find_neighbours();  // (and the active triangles of each node)
+  const std::size_t n_node = nodes_.size();
   node_sum_.resize(3 * n_node);
   node_weight_.resize(n_node);
   if (need_normal) node_normal_.resize(n_node);
@@ -302,9 +298,13 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // Eq. 20's terms before a node's normalisation: each triangle's servo velocity along its
   // normal, times its raw weight (a node's velocity is their sum over its triangles divided by
   // the sum of its raw weights). By component, so that a run of nodes reads a run of them.
-  auto push_terms = [&](auto weighted) {
+  const std::size_t n_tri = tris_.size();
+  tri_push_.resize(3 * n_tri);
+  double* const push = tri_push_.data();
+  auto push_terms = [&](auto weighted) {  // (a choice per triangle kept the loop from running in lanes)
     for (std::size_t t = t_begin; t < t_end; ++t) {
-      const Vec3 p = decltype(weighted)::value ? (weights[t] * tri_vel_[t]) * tri_n_[t] : tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
+      const Vec3 p = decltype(weighted)::value ? (weights[t] * tri_vel_[t]) * tri_n_[t]
+                                               : tri_vel_[t] * tri_n_[t];  // (1 x: the same bits)
       for (std::size_t c = 0; c < 3; ++c) push[c * n_tri + t] = p[c];
     }
   };
@@ -386,12 +386,14 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         for (int c = 0; c < 3; ++c) d += a[c] * b[c];
         return d;
       };
+      auto position = [&](int c) {  // coordinate c of the lanes' nodes
+        return simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
+      };
       T normal[3] = {zero, zero, zero};
       T inv_r = zero;
       if (spec_.radial_nodes) {
         inv_r = simd::load<T>(node_inv_radius_.data() + i0);
-        for (int c = 0; c < 2; ++c)
-          normal[c] = inv_r * simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
+        for (int c = 0; c < 2; ++c) normal[c] = inv_r * position(c);
         normal[2] = inv_r * zero;
         if (spec_.project_normal) {
           const T d = dot3(v, normal);
@@ -423,9 +425,8 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         r_mean *= simd::splat<T>(1.0 / n_nb);
         const T r = simd::load<T>(node_radius_.data() + i0);
         const T r_lo = r_mean - simd::splat<T>(spec_.node_offset), r_hi = r_mean + simd::splat<T>(spec_.node_offset);
-        T e[3] = {zero, zero, inv_r * zero};
-        for (int c = 0; c < 2; ++c)
-          e[c] = inv_r * simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
+        const T inv = simd::load<T>(node_inv_radius_.data() + i0);
+        const T e[3] = {inv * position(0), inv * position(1), inv * zero};
         const T vr = dot3(v, e);
         const T inv_dt = simd::splat<T>(1.0 / ctx.dt);
         const T lo = (r_lo - r) * inv_dt, hi = (r_hi - r) * inv_dt;
@@ -433,7 +434,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         const T abs_vr = simd::select(vr < zero, -vr, vr);
         const T vm = simd::splat<T>(v_max);
         const T cap = simd::select(abs_vr < vm, vm, abs_vr);                           // std::max(|vr|, v_max)
-        const T floor = simd::select(held, simd::select(zero < vr, zero, vr), -cap);    // may go in: -cap, else min(vr, 0)
+        const T floor = simd::select(held, simd::select(zero < vr, zero, vr), -cap);  // not held: -cap, else min(vr, 0)
         const T b2 = simd::select(bounded < floor, floor, simd::select(cap < bounded, cap, bounded));
         const auto changed = (r > zero) & (bounded != vr) & (b2 != vr);
         const T dv = b2 - vr;
@@ -514,7 +515,6 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   if (weights) with_normals(std::true_type{});
   else with_normals(std::false_type{});
   if (clamped) ++clamped_steps;
-  inverted_pieces += inverted_now;
 }
 
 void FlexibleMesh::find_neighbours() {
@@ -548,7 +548,8 @@ void FlexibleMesh::find_neighbours() {
         const NodeNeighbours& nl = neighbours_[i + static_cast<std::size_t>(l)];
         side_by_side = nl.tri_count == n0.tri_count;
         for (int q = 0; q < n0.tri_count && side_by_side; ++q)
-          side_by_side = nl.tri[static_cast<std::size_t>(q)] == n0.tri[static_cast<std::size_t>(q)] + static_cast<std::uint32_t>(l);
+          side_by_side = nl.tri[static_cast<std::size_t>(q)] ==
+                         n0.tri[static_cast<std::size_t>(q)] + static_cast<std::uint32_t>(l);
       }
       if (!side_by_side) {
         ++j;

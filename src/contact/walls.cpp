@@ -108,7 +108,8 @@ void Walls<Dim>::advance(double dt) {
   // (Loops the compiler runs in lanes: the largest apart, a reduction it leaves alone.)
   for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
   node_disp_.resize(node_pos_.size());
-  for (std::size_t n = 0; n < node_pos_.size(); ++n) node_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_ref_[n]));  // node_displacement(n)
+  for (std::size_t n = 0; n < node_pos_.size(); ++n)
+    node_disp_[n] = std::sqrt(norm2(node_pos_[n] - node_ref_[n]));  // node_displacement(n)
   dn = largest(node_disp_);
   // (the square root of the largest square is the largest root: max_motion_ as before)
   rigid_motion_ = std::max({rigid_motion_, std::sqrt(d2), dr});
