@@ -197,11 +197,12 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   // chain of square roots and divisions through a node's velocity): the ring means read them,
   // limit_node_offset reads each node's for its six neighbours, and a node's radial direction is
   // its horizontal position times the inverse (the nodes do not move until the walls advance).
+  const bool ring = spec_.servo == MeshServo::Ring;
   const bool limit = spec_.node_offset > 0.0 || spec_.vertex_slope > 0.0;
   const bool inverses = limit || spec_.radial_nodes;
-  if (spec_.servo == MeshServo::Ring || inverses) node_radii(walls, inverses);
+  if (ring || inverses) node_radii(walls, inverses);
   // Ring means (heights, radii) of the active node rings: the frustum areas of WRA.
-  if (spec_.servo == MeshServo::Ring)
+  if (ring)
     for (int k = bottom_; k <= top_; ++k)
       ring_stats(walls, k, ring_z_[static_cast<std::size_t>(k)], ring_r_[static_cast<std::size_t>(k)],
                  node_radius_.data());
@@ -386,15 +387,21 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         for (int c = 0; c < 3; ++c) d += a[c] * b[c];
         return d;
       };
-      auto position = [&](int c) {  // coordinate c of the lanes' nodes
-        return simd::make<T>([&](int l) { return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c]; });
-      };
+      // The node's horizontal radius direction (node_inv_radius_ x horizontal(x)), once: the
+      // radial normal and the offset limit's direction.
+      const bool offset_limit = limit && spec_.node_offset > 0.0;
+      T radial[3] = {zero, zero, zero};
+      if (spec_.radial_nodes || offset_limit) {
+        const T inv_r = simd::load<T>(node_inv_radius_.data() + i0);
+        for (int c = 0; c < 2; ++c)
+          radial[c] = inv_r * simd::make<T>([&](int l) {
+            return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c];
+          });
+        radial[2] = inv_r * zero;
+      }
       T normal[3] = {zero, zero, zero};
-      T inv_r = zero;
       if (spec_.radial_nodes) {
-        inv_r = simd::load<T>(node_inv_radius_.data() + i0);
-        for (int c = 0; c < 2; ++c) normal[c] = inv_r * position(c);
-        normal[2] = inv_r * zero;
+        for (int c = 0; c < 3; ++c) normal[c] = radial[c];
         if (spec_.project_normal) {
           const T d = dot3(v, normal);
           for (int c = 0; c < 3; ++c) v[c] = d * normal[c];
@@ -416,7 +423,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         for (int c = 0; c < 3; ++c) v[c] = simd::select(stop, zero, v[c]);
         for (int l = 0; l < L; ++l) guarded_steps += simd::test(stop, l) ? 1 : 0;
       }
-      if (limit && spec_.node_offset > 0.0) {  // limit_node_offset of an interior node, in lanes
+      if (offset_limit) {  // limit_node_offset of an interior node, in lanes
         T r_mean = zero;
         for (int q = 0; q < n_nb; ++q)
           r_mean += simd::make<T>([&](int l) {
@@ -425,8 +432,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         r_mean *= simd::splat<T>(1.0 / n_nb);
         const T r = simd::load<T>(node_radius_.data() + i0);
         const T r_lo = r_mean - simd::splat<T>(spec_.node_offset), r_hi = r_mean + simd::splat<T>(spec_.node_offset);
-        const T inv = simd::load<T>(node_inv_radius_.data() + i0);
-        const T e[3] = {inv * position(0), inv * position(1), inv * zero};
+        const T* e = radial;
         const T vr = dot3(v, e);
         const T inv_dt = simd::splat<T>(1.0 / ctx.dt);
         const T lo = (r_lo - r) * inv_dt, hi = (r_hi - r) * inv_dt;

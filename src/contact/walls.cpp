@@ -105,7 +105,7 @@ void Walls<Dim>::advance(double dt) {
   double d2 = 0.0, dr = 0.0, dn = 0.0;
   for (std::size_t k = 0; k < planes_.size(); ++k) d2 = std::max(d2, norm2(planes_[k].point - plane_ref_[k]));
   for (std::size_t k = 0; k < cylinders_.size(); ++k) dr = std::max(dr, std::abs(cylinders_[k].radius - cylinder_ref_[k]));
-  // (Loops the compiler runs in lanes: the largest apart, a reduction it leaves alone.)
+  // (Loops the compiler runs in lanes; the largest by largest(), a reduction it does not.)
   for (std::size_t n = 0; n < node_pos_.size(); ++n) node_pos_[n] += node_vel_[n] * dt;
   node_disp_.resize(node_pos_.size());
   for (std::size_t n = 0; n < node_pos_.size(); ++n)
