@@ -1749,8 +1749,8 @@ void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* 
 }
 
 template <int Dim>
-void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, const WallRow* first,
-                                   const WallRow* last, PieceLoad<Dim>* loads, PassStats& st) {
+void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, WallRow* first, WallRow* last,
+                                   PieceLoad<Dim>* loads, PassStats& st) {
   // A row's pieces that may touch it. Built in place (a candidate built on the stack and
   // copied in was read back in 64-byte words before its narrower stores had landed: a
   // store-forwarding stall per candidate, a quarter of the mesh pass).
@@ -1831,7 +1831,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   const double inf = std::numeric_limits<double>::infinity();
   const double moved_most = piece_moved ? W.mesh_motion() : W.certificates_reset() ? inf : W.max_motion();
   constexpr double kClear = 1e-9;  // a barycentric weight this far from zero is clear of roundoff
-  for (const WallRow* it = first; it != last; ++it) {
+  for (WallRow* it = first; it != last; ++it) {
     const std::size_t i = it->slot;
     const std::uint32_t b = it->first, e_end = it->last;
     // The row 4 on: its mass (the pair pass without damping never reads it, so it is not in
@@ -1880,9 +1880,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // roundoff of the distances: an entry with a larger gap does not touch, and nothing else of
     // it is read. A row whose least gap is larger, with the motion of the walls that moved
     // most, touches nothing: skipped whole (a quarter of the rows of a membrane; its entries'
-    // histories were cleared when the gaps were found, certify(), and stay so).
+    // histories were cleared when the gaps were found, certify(), or when the row was last
+    // evaluated: a row that touched then is evaluated once more, which clears them).
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
-    if (const double g = it->min_gap - slack - moved_most; g > 0.0 && g * g > moved2) continue;
+    if (const double g = it->min_gap - slack - moved_most; !it->live && g > 0.0 && g * g > moved2) continue;
+    const std::size_t contacts_before = s.contacts;
     cand.clear();
     faces_now.clear();
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
@@ -2093,6 +2095,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
       });
     }
+    it->live = s.contacts != contacts_before;  // (every entry that does not touch was cleared)
   }
   st = s;
 }

@@ -326,7 +326,7 @@ class ContactSystem {
   static void apply_stolen(ParticleStore<Dim>& P, const StolenBatch* b, SlotRange own, Halo* halo);
   struct WallRow;
   /// The wall contacts of the rows [first, last) (of wall_rows_ or patched_rows_).
-  void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, const WallRow* first, const WallRow* last,
+  void wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, WallRow* first, WallRow* last,
                  PieceLoad<Dim>* loads, PassStats& st);
   /// What a patch does: the particles it gives lists of their own, the wall nodes whose own
   /// skins it widens (each with its new skin).
@@ -412,6 +412,9 @@ class ContactSystem {
     // Meshed: the least wall_gap_ of the row's entries (-inf with an entry of another kind):
     // while the centre, its growth and the walls' motion have not used it up, no entry touches.
     double min_gap = -std::numeric_limits<double>::infinity();
+    // Meshed: some entry touched when the pass last evaluated the row (its history not yet
+    // cleared): the row is not skipped whole however large its gaps.
+    bool live = false;
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 

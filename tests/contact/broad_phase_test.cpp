@@ -289,5 +289,47 @@ TEST(ContactHistory, AMeshHistoryCarriedByARebuildEndsWithItsContact) {
   a_wall_history_carried_by_a_rebuild_ends_with_its_contact(true);
 }
 
+// A mesh row the pass skips whole (WallRow::min_gap) holds no history: a sphere listed clear
+// of a triangle comes down onto it, slides, lifts back to where it was listed (the row's
+// certificate holds again, and the pass skips the row), then comes down again with no rebuild
+// between: that contact starts afresh, as a first one does. Fails if the skip keeps the history
+// of the contact before it (the shear force then carries its earlier steps).
+TEST(ContactHistory, AMeshRowSkippedWholeHoldsNoHistory) {
+  auto make = [](double z) {
+    SimulationSettings<3> s;
+    s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
+    s.contact.skin = 0.05;
+    s.contact.patch_lists = false;
+    s.motion.local_damping = 0.0;
+    s.dt = 1e-4;
+    Simulation<3> sim(s);
+    Walls<3>& w = sim.walls();  // z = 0, outward normal -z (the particle inside, above it)
+    w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
+    const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, z}}, 0.1, 2650.0);
+    sim.particles().fixed[slot] = 1;           // held where it is,
+    sim.particles().velocity[slot][0] = 0.01;  // but sliding as far as the law sees
+    sim.initialize();
+    return sim;
+  };
+  Simulation<3> b = make(0.11);  // listed 10 mm clear (within the skin)
+  b.step();
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 0u);
+  const auto rebuilds = b.contacts().stats().rebuilds;
+  b.particles().position[0][2] = 0.099;  // down by 11 mm (less than half the skin)
+  for (int k = 0; k < 5; ++k) b.step();
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 1u);
+  ASSERT_GT(std::abs(b.walls().load(0).force[0]), 0.0);
+  b.particles().position[0][2] = 0.11;  // back where it was listed
+  b.step();
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 0u);
+  b.particles().position[0][2] = 0.099;
+  b.step();
+  EXPECT_EQ(b.contacts().stats().rebuilds, rebuilds);
+  EXPECT_EQ(b.contacts().stats().wall_contacts, 1u);
+  Simulation<3> fresh = make(0.099);
+  fresh.step();
+  EXPECT_EQ(b.walls().load(0).force, fresh.walls().load(0).force);
+}
+
 }  // namespace
 }  // namespace flexdem
