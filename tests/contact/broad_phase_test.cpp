@@ -183,6 +183,32 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
   EXPECT_EQ(after->shear_force, before);
 }
 
+// The wall histories' case: a sphere of radius 0.1 held at (-0.3, -0.3, z) over a floor at
+// z = 0 (a plane, or a triangle whose outward normal is -z: the particle inside, above it), but
+// sliding along x as far as the law sees; skin 0.05.
+Simulation<3> sphere_sliding_on_a_floor(bool triangle, double z, bool patch_lists = true) {
+  SimulationSettings<3> s;
+  s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
+  s.contact.skin = 0.05;
+  s.contact.patch_lists = patch_lists;
+  s.motion.local_damping = 0.0;
+  s.dt = 1e-4;
+  Simulation<3> sim(s);
+  if (triangle) {
+    Walls<3>& w = sim.walls();
+    w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
+  } else {
+    Plane<3> floor;
+    floor.normal = Vec3{{0, 0, 1}};
+    sim.walls().add_plane(floor);
+  }
+  const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, z}}, 0.1, 2650.0);
+  sim.particles().fixed[slot] = 1;           // held where it is,
+  sim.particles().velocity[slot][0] = 0.01;  // but sliding as far as the law sees
+  sim.initialize();
+  return sim;
+}
+
 // A wall contact's history survives a rebuild while it touches, and is gone once it stops
 // touching, even when the rebuild came between (the rebuild carries the normal force that marks
 // a history; without it the history would outlive the contact): touching again starts afresh.
@@ -190,27 +216,7 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
 // touch (WallRow::min_gap): there the rebuild clears the history of an entry clear of its piece
 // (fails without it: the skipped row keeps the last contact's).
 void a_wall_history_carried_by_a_rebuild_ends_with_its_contact(bool triangle) {
-  auto make = [triangle] {
-    SimulationSettings<3> s;
-    s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
-    s.contact.skin = 0.05;
-    s.motion.local_damping = 0.0;
-    s.dt = 1e-4;
-    Simulation<3> sim(s);
-    if (triangle) {  // z = 0, outward normal -z (the particle inside, above it)
-      Walls<3>& w = sim.walls();
-      w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
-    } else {
-      Plane<3> floor;
-      floor.normal = Vec3{{0, 0, 1}};
-      sim.walls().add_plane(floor);
-    }
-    const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, 0.099}}, 0.1, 2650.0);  // 1 mm into the floor
-    sim.particles().fixed[slot] = 1;              // held where it is,
-    sim.particles().velocity[slot][0] = 0.01;     // but sliding as far as the law sees
-    sim.initialize();
-    return sim;
-  };
+  auto make = [triangle] { return sphere_sliding_on_a_floor(triangle, 0.099); };  // 1 mm into the floor
   // Across a rebuild while it touches: the same forces as without one.
   Simulation<3> a = make(), b = make();
   a.run(10);
@@ -295,22 +301,7 @@ TEST(ContactHistory, AMeshHistoryCarriedByARebuildEndsWithItsContact) {
 // between: that contact starts afresh, as a first one does. Fails if the skip keeps the history
 // of the contact before it (the shear force then carries its earlier steps).
 TEST(ContactHistory, AMeshRowSkippedWholeHoldsNoHistory) {
-  auto make = [](double z) {
-    SimulationSettings<3> s;
-    s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
-    s.contact.skin = 0.05;
-    s.contact.patch_lists = false;
-    s.motion.local_damping = 0.0;
-    s.dt = 1e-4;
-    Simulation<3> sim(s);
-    Walls<3>& w = sim.walls();  // z = 0, outward normal -z (the particle inside, above it)
-    w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
-    const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, z}}, 0.1, 2650.0);
-    sim.particles().fixed[slot] = 1;           // held where it is,
-    sim.particles().velocity[slot][0] = 0.01;  // but sliding as far as the law sees
-    sim.initialize();
-    return sim;
-  };
+  auto make = [](double z) { return sphere_sliding_on_a_floor(true, z, false); };
   Simulation<3> b = make(0.11);  // listed 10 mm clear (within the skin)
   b.step();
   EXPECT_EQ(b.contacts().stats().wall_contacts, 0u);
