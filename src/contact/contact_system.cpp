@@ -338,8 +338,9 @@ bool ContactSystem<Dim>::plan_patch(const ParticleStore<Dim>& particles, const W
       const double reach = reach_[i] + b.skin + b.moved;
       if (!(closest_on_piece(walls, p, pos_at_build_[i]).distance2 < reach * reach)) return;
       if (const WallRow* row = row_of(i);
-          row && std::binary_search(wall_piece_.begin() + row->first, wall_piece_.begin() + row->last, p))
-        return;  // (rows by piece)
+          row && std::find(wall_piece_.begin() + row->first, wall_piece_.begin() + row->last, p) !=
+                     wall_piece_.begin() + row->last)
+        return;  // (rows are short, and not in piece order: NearPiece::order)
       taken[i] = 1;
       plan.rows.push_back(i);
     };
@@ -455,7 +456,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
   std::vector<std::uint32_t> rows = plan.slots;
   rows.insert(rows.end(), plan.rows.begin(), plan.rows.end());
   const double inf = std::numeric_limits<double>::infinity();
-  std::vector<PieceId> near;
+  std::vector<NearPiece> near;
   for (const std::uint32_t i : rows) {
     const V x = pos_at_build_[i];
     near.clear();
@@ -464,11 +465,11 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       const Piece<Dim>& pc = walls.piece(p);
       if (!pc.active) continue;
       if (pc.kind == PieceKind::Plane) {
-        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p});
         continue;
       }
       if (pc.kind == PieceKind::Cylinder) {
-        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back(p);
+        if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p});
         continue;
       }
       while (mesh[m].piece != p) ++m;  // (the boxes in piece order)
@@ -477,25 +478,28 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       bool apart = false;
       for (int d = 0; d < Dim; ++d) apart = apart || x[d] < b.lo[d] - reach || x[d] > b.hi[d] + reach;
       if (apart) continue;
-      if (closest_on_piece(walls, p, x).distance2 < reach * reach) near.push_back(p);
+      if (const ClosestPoint<Dim> cp = closest_on_piece(walls, p, x); cp.distance2 < reach * reach)
+        near.push_back({p, cp.distance2, cp.feature.kind == FeatureKind::Face});
     }
+    std::sort(near.begin(), near.end(), [](const NearPiece& a, const NearPiece& b) { return a.order() < b.order(); });
     WallRow* old = row_of(i);  // of its last patch, or of the build
     const auto first = static_cast<std::uint32_t>(wall_piece_.size());
     bool meshed = false;
-    std::uint32_t q = old ? old->first : 0;
-    const std::uint32_t q_end = old ? old->last : 0;
-    for (const PieceId p : near) {  // (ascending pieces, as the old row's)
+    const std::uint32_t q = old ? old->first : 0, q_end = old ? old->last : 0;
+    for (const NearPiece& c : near) {  // (as a build orders a row: NearPiece::order)
+      const PieceId p = c.piece;
+      const auto at = static_cast<std::uint32_t>(
+          std::find(wall_piece_.begin() + q, wall_piece_.begin() + q_end, p) - wall_piece_.begin());
       wall_piece_.push_back(p);
       wall_hist_.push_back(ContactHistory<Dim>{});
       wall_fn_.push_back(0.0);
       wall_point_.push_back(V{});
       wall_gap_.push_back(-inf);
       meshed = meshed || on_nodes(walls.piece(p).kind);
-      while (q < q_end && wall_piece_[q] < p) ++q;
-      if (q < q_end && wall_piece_[q] == p) {
-        wall_hist_.back() = wall_hist_[q];
-        wall_fn_.back() = wall_fn_[q];
-        wall_point_.back() = wall_point_[q];
+      if (at < q_end) {
+        wall_hist_.back() = wall_hist_[at];
+        wall_fn_.back() = wall_fn_[at];
+        wall_point_.back() = wall_point_[at];
       }
     }
     if (old) {  // emptied: its entries hold no history, and no pass reads them
@@ -996,7 +1000,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   });
 
   // Particle-wall candidates within r + s_i + s_p of an active piece: planes and cylinders split by
-  // particles, mesh pieces by piece, each thread into its own list (each row is sorted by piece
+  // particles, mesh pieces by piece, each thread into its own list (each row is ordered
   // below, so the lists do not depend on the thread count).
   if (near_by_thread_.size() < static_cast<std::size_t>(nt)) near_by_thread_.resize(static_cast<std::size_t>(nt));
   const std::vector<FacePlane>& faces = walls.face_planes();  // (where the nodes are now: the pass then reuses them)
@@ -1042,8 +1046,8 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       grid_.for_each_in_box(lo, hi, [&](std::uint32_t i) {
         const double r = reach_[i] + piece_skin;
         if (f.beyond(f.height(particles.position[i]), r)) return;
-        if (const double d2 = closest_on_piece(walls, p, particles.position[i]).distance2; d2 < r * r)
-          mine.push_back({i, {p, d2}});
+        if (const ClosestPoint<Dim> cp = closest_on_piece(walls, p, particles.position[i]); cp.distance2 < r * r)
+          mine.push_back({i, {p, cp.distance2, cp.feature.kind == FeatureKind::Face}});
       });
     }
     near_by_thread_[static_cast<std::size_t>(t)] = std::move(mine);
@@ -1057,7 +1061,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   reserve_for(wall_point_, near.size());
   reserve_for(wall_gap_, near.size());
   counting_csr(n, near, wall_start_, near_rows_);
-  sort_rows(wall_start_, near_rows_, [](const NearPiece& c) { return c.piece; });
+  sort_rows(wall_start_, near_rows_, [](const NearPiece& c) { return c.order(); });
   const std::size_t nw = near_rows_.size();
   wall_piece_.resize(nw);
   for (std::size_t e = 0; e < nw; ++e) wall_piece_[e] = near_rows_[e].piece;
@@ -1094,14 +1098,14 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
       q = row.first;
       q_end = row.last;
     }
-    for (std::uint32_t e = b; e < e_end && q < q_end; ++e) {
-      while (q < q_end && old_wall_piece[q] < wall_piece_[e]) ++q;
-      if (q < q_end && old_wall_piece[q] == wall_piece_[e]) {
-        wall_hist_[e] = old_wall_hist[q];
-        wall_fn_[e] = old_wall_fn[q];
-        wall_point_[e] = old_wall_point[q++];
+    for (std::uint32_t e = b; e < e_end; ++e)  // (rows are short, and not in piece order: NearPiece::order)
+      if (const auto at = std::find(old_wall_piece.begin() + q, old_wall_piece.begin() + q_end, wall_piece_[e]);
+          at != old_wall_piece.begin() + q_end) {
+        const auto o_e = static_cast<std::size_t>(at - old_wall_piece.begin());
+        wall_hist_[e] = old_wall_hist[o_e];
+        wall_fn_[e] = old_wall_fn[o_e];
+        wall_point_[e] = old_wall_point[o_e];
       }
-    }
   }
 
   // The mesh entries' gaps and each meshed row's least (after the histories came over), from the
@@ -2051,17 +2055,21 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
         if (a_face_holds(ca.cp.feature, &ca)) ca.owner = -2;
       }
+      // A shared feature's contact is owned by its lowest piece (whatever the row's order, so
+      // that its history stays with one entry across rebuilds).
+      auto shares_with = [&](const Candidate& o, const Candidate& c) {
+        return &o != &c && o.touching && o.owner != -2 && o.cp.feature.kind != FeatureKind::Face &&
+               o.cp.feature == c.cp.feature;
+      };
       for (std::size_t a = 0; a < cand.size(); ++a) {
         Candidate& ca = cand[a];
         if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
-        for (std::size_t o = 0; o < a; ++o) {
-          Candidate& co = cand[o];
-          if (co.touching && co.owner == -1 && co.cp.feature == ca.cp.feature) {
-            ca.owner = static_cast<int>(o);
-            ++co.shares;
-            break;
-          }
-        }
+        std::size_t low = a;
+        for (std::size_t o = 0; o < cand.size(); ++o)
+          if (shares_with(cand[o], ca) && wall_piece_[cand[o].entry] < wall_piece_[cand[low].entry]) low = o;
+        if (low == a) continue;
+        ca.owner = static_cast<int>(low);
+        ++cand[low].shares;
       }
     }
     for (std::size_t a = 0; a < cand.size(); ++a) {

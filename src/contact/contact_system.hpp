@@ -391,7 +391,7 @@ class ContactSystem {
   PeriodicBox<Dim> periodic_;
   std::array<V, kImageCodes<Dim>> image_shift_{};  // [m] per image code
 
-  // Particle-wall candidates, CSR by particle slot, rows sorted by piece id.
+  // Particle-wall candidates, CSR by particle slot, each row in NearPiece::order (its faces first).
   std::vector<std::uint32_t> wall_start_;
   std::vector<PieceId> wall_piece_;
   std::vector<ContactHistory<Dim>> wall_hist_;
@@ -478,6 +478,10 @@ class ContactSystem {
   struct NearPiece {
     PieceId piece = 0;
     double distance2 = 0.0;
+    bool face = false;  // a triangle (segment) whose closest point to the centre is in its face
+    /// A row's order: its face entries first, then the rest, each by piece (wall_rows: the face
+    /// contacts come first, and an entry past an edge that one of them holds is cleared at once).
+    std::uint64_t order() const { return (std::uint64_t{face ? 0u : 1u} << 32) | piece; }
   };
   std::vector<std::pair<std::uint32_t, NearPiece>> near_;      // particle-wall candidates
   std::vector<std::vector<std::pair<std::uint32_t, NearPiece>>> near_by_thread_;  // their parts, per thread

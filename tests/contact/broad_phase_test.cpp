@@ -183,30 +183,37 @@ TEST(ContactHistory, SurvivesANeighbourRebuildAndReordering) {
   EXPECT_EQ(after->shear_force, before);
 }
 
-// The wall histories' case: a sphere of radius 0.1 held at (-0.3, -0.3, z) over a floor at
-// z = 0 (a plane, or a triangle whose outward normal is -z: the particle inside, above it), but
-// sliding along x as far as the law sees; skin 0.05.
-Simulation<3> sphere_sliding_on_a_floor(bool triangle, double z, bool patch_lists = true) {
+// A sphere of radius 0.1 held at x among the walls `add_walls` puts up, but sliding along x as
+// far as the law sees.
+template <class AddWalls>
+Simulation<3> sliding_sphere(const Vec3& x, double skin, bool patch_lists, AddWalls&& add_walls) {
   SimulationSettings<3> s;
   s.contact.wall = {ContactParams{.kn = 1.0e6, .ks = 1.0e6, .friction = 0.5}};
-  s.contact.skin = 0.05;
+  s.contact.skin = skin;
   s.contact.patch_lists = patch_lists;
   s.motion.local_damping = 0.0;
   s.dt = 1e-4;
   Simulation<3> sim(s);
-  if (triangle) {
-    Walls<3>& w = sim.walls();
-    w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
-  } else {
-    Plane<3> floor;
-    floor.normal = Vec3{{0, 0, 1}};
-    sim.walls().add_plane(floor);
-  }
-  const std::size_t slot = sim.particles().add(0, Vec3{{-0.3, -0.3, z}}, 0.1, 2650.0);
+  add_walls(sim.walls());
+  const std::size_t slot = sim.particles().add(0, x, 0.1, 2650.0);
   sim.particles().fixed[slot] = 1;           // held where it is,
   sim.particles().velocity[slot][0] = 0.01;  // but sliding as far as the law sees
   sim.initialize();
   return sim;
+}
+
+// The wall histories' case: the sphere at (-0.3, -0.3, z) over a floor at z = 0 (a plane, or a
+// triangle whose outward normal is -z: the particle inside, above it); skin 0.05.
+Simulation<3> sphere_sliding_on_a_floor(bool triangle, double z, bool patch_lists = true) {
+  return sliding_sphere(Vec3{{-0.3, -0.3, z}}, 0.05, patch_lists, [triangle](Walls<3>& w) {
+    if (triangle) {
+      w.add_piece({w.add_node(Vec3{{-1, -1, 0}}), w.add_node(Vec3{{-1, 1, 0}}), w.add_node(Vec3{{1, -1, 0}})});
+    } else {
+      Plane<3> floor;
+      floor.normal = Vec3{{0, 0, 1}};
+      w.add_plane(floor);
+    }
+  });
 }
 
 // A wall contact's history survives a rebuild while it touches, and is gone once it stops
@@ -320,6 +327,42 @@ TEST(ContactHistory, AMeshRowSkippedWholeHoldsNoHistory) {
   Simulation<3> fresh = make(0.099);
   fresh.step();
   EXPECT_EQ(b.walls().load(0).force, fresh.walls().load(0).force);
+}
+
+// A contact on an edge that two triangles share is owned by the lower piece, whatever the order
+// of the particle's row (a build puts the triangles whose face is closest first): a sphere
+// listed over the face of the higher piece (its row: that piece first) is moved onto the ridge
+// of a tent of two triangles, where both touch it at their common edge, and slides there; a
+// rebuild then (its row now in piece order) keeps the contact's history. Fails if the first
+// entry of the row owned the merged contact: the rebuild hands the contact to the other entry,
+// without the shear force.
+TEST(ContactHistory, ASharedEdgeContactKeepsItsHistoryWhenItsRowIsReordered) {
+  auto make = [] {
+    // The ridge along x at z = 0, falling to z = -0.2 at y = -2 (piece 0) and y = 2 (piece 1);
+    // outward normals down, the particle above, over piece 1's face.
+    auto sim = std::make_unique<Simulation<3>>(sliding_sphere(Vec3{{-0.3, 0.02, 0.099}}, 0.1, false, [](Walls<3>& w) {
+      const NodeId n0 = w.add_node(Vec3{{-1, 0, 0}}), n1 = w.add_node(Vec3{{1, 0, 0}});
+      w.add_piece({n1, w.add_node(Vec3{{0, -2, -0.2}}), n0});
+      w.add_piece({n0, w.add_node(Vec3{{0, 2, -0.2}}), n1});
+    }));
+    sim->step();  // (listed here, touching neither)
+    sim->particles().position[0][1] = 0.0;  // onto the ridge (within half the skin)
+    return sim;
+  };
+  auto a = make(), b = make();
+  ASSERT_EQ(b->contacts().stats().wall_contacts, 0u);
+  a->run(10);
+  b->run(5);
+  ASSERT_EQ(b->contacts().stats().wall_contacts, 1u);  // one contact, split between the pieces
+  ASSERT_GT(std::abs(b->walls().load(0).force[0]), 0.0);
+  EXPECT_EQ(b->walls().load(0).normal_force, b->walls().load(1).normal_force);
+  const auto rebuilds = b->contacts().stats().rebuilds;
+  b->contacts().request_rebuild();
+  b->run(5);
+  ASSERT_EQ(b->contacts().stats().rebuilds, rebuilds + 1);
+  ASSERT_EQ(a->contacts().stats().rebuilds, rebuilds);
+  EXPECT_EQ(a->walls().load(0).force, b->walls().load(0).force);
+  EXPECT_EQ(a->walls().load(1).force, b->walls().load(1).force);
 }
 
 }  // namespace
