@@ -144,15 +144,35 @@ void Walls<Dim>::refresh_piece_motion() {
   }
   const std::vector<double>& disp = own_ref ? cert_disp_ : node_disp_;
   mesh_motion_ = largest(disp);
-  piece_motion_.resize(pieces_.size());
-  for (std::size_t p = 0; p < pieces_.size(); ++p) {
-    const Piece<Dim>& pc = pieces_[p];
-    double m = max_motion_;
-    if (on_nodes(pc.kind)) {
-      m = disp[pc.nodes[0]];
-      for (int k = 1; k < Dim; ++k) m = std::max(m, disp[pc.nodes[k]]);
+  if (motion_version_ != version_ || piece_motion_.size() != pieces_.size()) {
+    piece_motion_.resize(pieces_.size());
+    motion_mesh_.clear();
+    motion_rigid_.clear();
+    for (auto& column : motion_nodes_) column.clear();
+    for (PieceId p = 0; p < pieces_.size(); ++p) {
+      if (!on_nodes(pieces_[p].kind)) {
+        motion_rigid_.push_back(p);
+        continue;
+      }
+      motion_mesh_.push_back(p);
+      for (int k = 0; k < Dim; ++k) motion_nodes_[static_cast<std::size_t>(k)].push_back(pieces_[p].nodes[k]);
     }
-    piece_motion_[p] = m;
+    motion_version_ = version_;
+  }
+  for (const PieceId p : motion_rigid_) piece_motion_[p] = max_motion_;
+  const std::size_t n_mesh = motion_mesh_.size();
+  const PieceId* const mesh = motion_mesh_.data();
+  const NodeId* const n0 = motion_nodes_[0].data();
+  const NodeId* const n1 = motion_nodes_[1].data();
+  const NodeId* const n2 = motion_nodes_[Dim - 1].data();  // (2D: node 1 again)
+  const double* const d = disp.data();
+  double* const out = piece_motion_.data();
+  auto motion = [&](std::size_t i) { return std::max(std::max(d[n0[i]], d[n1[i]]), d[n2[i]]); };
+  if (n_mesh > 0 && mesh[n_mesh - 1] - mesh[0] == n_mesh - 1) {  // one run of ids (a mesh added at once)
+    double* const run = out + mesh[0];
+    for (std::size_t i = 0; i < n_mesh; ++i) run[i] = motion(i);
+  } else {
+    for (std::size_t i = 0; i < n_mesh; ++i) out[mesh[i]] = motion(i);
   }
   piece_motion_fresh_ = true;
 }

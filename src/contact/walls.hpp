@@ -254,6 +254,11 @@ class Walls {
   std::vector<V> node_cert_ref_;
   std::vector<double> cert_disp_;  // refresh_piece_motion()'s scratch
   bool cert_own_ref_ = false;
+  // refresh_piece_motion()'s pieces, listed at motion_version_: those on nodes, with node k of
+  // the i-th at motion_nodes_[k][i] (a loop the compiler runs in lanes), and the others.
+  std::vector<PieceId> motion_mesh_, motion_rigid_;
+  std::array<std::vector<NodeId>, Dim> motion_nodes_;
+  std::uint64_t motion_version_ = ~std::uint64_t{0};
   // face_planes(): the planes, the active triangles they are found for (with the version
   // they were listed at), and the geometry's epoch (bumped by whatever moves a node or changes
   // the pieces) they were found at.
