@@ -1771,7 +1771,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   // Per thread (the threads run wall_rows side by side), kept between calls: a force pass calls
   // it once per block of rows, and two allocations per call cost more than a block's rows.
   thread_local std::vector<Candidate> cand;
-  thread_local std::vector<std::uint32_t> faces_now;  // a row's face contacts applied as found (3D), see below
+  thread_local std::vector<std::array<NodeId, 3>> faces_now;  // the nodes of a row's face contacts applied as found (3D), see below
   PassStats s = st;
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
   // among p and the pieces that merged into it). Inlined: called, its arguments went through
@@ -1931,8 +1931,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     };
     // A touching face contact of the row (one applied already or a candidate) holds f.
     auto a_face_holds = [&](const Feature& f, const Candidate* except) {
-      for (const std::uint32_t e : faces_now)
-        if (piece_has_feature(W.piece(wall_piece_[e]).nodes, Dim, f)) return true;
+      for (const std::array<NodeId, 3>& nodes : faces_now)
+        if (piece_has_feature(nodes, Dim, f)) return true;
       for (const Candidate& o : cand)
         if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
       return false;
@@ -1994,7 +1994,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
             const Piece<Dim>& pc = W.piece(p);
             apply(i, e, x, r, -height, f.normal, mesh_velocity(pc, {wa, wb, wc}), settings_.wall[pc.material], 1.0,
                   no_more);
-            faces_now.push_back(e);
+            faces_now.push_back(pc.nodes);
             continue;
           }
           if (f.clear_of(height, {wa, wb, wc}, r)) {  // past an edge's line by more than the radius allows
