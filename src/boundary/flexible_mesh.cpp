@@ -738,12 +738,19 @@ std::vector<PiecePressure> FlexibleMesh::pieces(const Walls<3>& w, const Contact
   return out;
 }
 
-template <class F>
-void FlexibleMesh::for_each_closed_face(const Walls<3>& w, F&& f) const {
+template <class F, class Keep>
+void FlexibleMesh::for_each_closed_face(const Walls<3>& w, F&& f, Keep keep) const {
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
-  for (std::size_t t = static_cast<std::size_t>(bottom_) * per_ring; t < static_cast<std::size_t>(top_) * per_ring; ++t) {
-    const auto& tn = tri_nodes_[t];
-    f(w.node_position(nodes_[tn[0]]), w.node_position(nodes_[tn[1]]), w.node_position(nodes_[tn[2]]));
+  for (int k = bottom_; k < top_; ++k) {
+    if constexpr (std::is_pointer_v<Keep>) {
+      if (keep && !keep(k)) continue;
+    } else {
+      if (!keep(k)) continue;
+    }
+    for (std::size_t t = static_cast<std::size_t>(k) * per_ring; t < static_cast<std::size_t>(k + 1) * per_ring; ++t) {
+      const auto& tn = tri_nodes_[t];
+      f(w.node_position(nodes_[tn[0]]), w.node_position(nodes_[tn[1]]), w.node_position(nodes_[tn[2]]));
+    }
   }
   // Caps: fans over the vertex rings (at their actual positions, so the surface is closed
   // exactly), from the ring centroid; bottom outward is -z, top +z. Ring nodes run
@@ -774,18 +781,35 @@ double FlexibleMesh::enclosed_volume(const Walls<3>& w) const {
   return v6 / 6.0;
 }
 
+const FlexibleMesh::Bounds& FlexibleMesh::bounds(const Walls<3>& w) const {
+  Bounds& b = bounds_;
+  if (b.epoch == w.geometry_epoch()) return b;
+  const auto ring_range = [&](int k, double& lo, double& hi) {
+    for (int j = 0; j < np_; ++j) {
+      const double z = w.node_position(nodes_[local_node(k, j)])[2];
+      lo = std::min(lo, z);
+      hi = std::max(hi, z);
+    }
+  };
+  const double inf = std::numeric_limits<double>::infinity();
+  b.rmax = 0.0, b.zmin = inf, b.zmax = -inf;
+  for (int k = bottom_; k <= top_; ++k) {
+    for (int j = 0; j < np_; ++j) b.rmax = std::max(b.rmax, horizontal_radius(w.node_position(nodes_[local_node(k, j)])));
+    ring_range(k, b.zmin, b.zmax);
+  }
+  b.ring_zmin.assign(static_cast<std::size_t>(nl_), inf);
+  b.ring_zmax.assign(static_cast<std::size_t>(nl_), -inf);
+  for (int k = bottom_; k < top_; ++k)  // (wall ring k: node rings k and k + 1)
+    for (int m : {k, k + 1}) ring_range(m, b.ring_zmin[static_cast<std::size_t>(k)], b.ring_zmax[static_cast<std::size_t>(k)]);
+  b.epoch = w.geometry_epoch();
+  return b;
+}
+
 bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
   // Quick reject: the surface lies inside the bounding cylinder of its nodes (the horizontal
   // radius is convex, so its maximum over a triangle is at a vertex).
-  double rmax = 0.0, zmin = std::numeric_limits<double>::infinity(), zmax = -zmin;
-  for (int k = bottom_; k <= top_; ++k)
-    for (int j = 0; j < np_; ++j) {
-      const Vec3& p = w.node_position(nodes_[local_node(k, j)]);
-      rmax = std::max(rmax, horizontal_radius(p));
-      zmin = std::min(zmin, p[2]);
-      zmax = std::max(zmax, p[2]);
-    }
-  if (horizontal_radius(x) > rmax || x[2] < zmin || x[2] > zmax) return false;
+  const Bounds& bd = bounds(w);
+  if (horizontal_radius(x) > bd.rmax || x[2] < bd.zmin || x[2] > bd.zmax) return false;
   // The winding number of the closed surface about x is the signed count of the faces a ray
   // from x crosses (+1 leaving through an outward face, -1 entering), for a ray that passes
   // through no edge or vertex: x is inside where it is not 0, as where the solid angle below
@@ -799,6 +823,10 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
   constexpr double kEdge = 1e-9;  // of the barycentric weights and the ray parameter, relative
   int crossings = 0;
   bool unsure = false;
+  // (A wall ring whose nodes' axial range leaves out x holds no such face.)
+  const auto holds_height = [&](int k) {
+    return bd.ring_zmin[static_cast<std::size_t>(k)] <= x[2] && x[2] <= bd.ring_zmax[static_cast<std::size_t>(k)];
+  };
   for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) {
     if (unsure) return;
     if (std::min({a[2], b[2], c[2]}) > x[2] || std::max({a[2], b[2], c[2]}) < x[2]) return;
@@ -825,7 +853,7 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
       return;
     }
     crossings += det < 0.0 ? 1 : -1;
-  });
+  }, holds_height);
   if (!unsure) return crossings != 0;
   return contains_by_solid_angle(w, x);
 }

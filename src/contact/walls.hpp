@@ -213,6 +213,9 @@ class Walls {
   /// degenerate triangle).
   void face_plane(PieceId p, FacePlane<Dim>& f) const;
   std::uint64_t version() const { return version_; }
+  /// Changes whenever a node, plane or piece may have moved or changed (what is derived from
+  /// the geometry, such as face_planes(), is found again when it differs).
+  std::uint64_t geometry_epoch() const { return geometry_epoch_; }
 
   /// Velocity of the point `x` of piece p (interpolated from the nodes).
   V point_velocity(PieceId p, const V& x) const;

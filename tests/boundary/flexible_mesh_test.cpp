@@ -833,8 +833,10 @@ TEST(FlexibleMesh, ACoarseMeshTellsPointsJustInsideAFaceFromPointsJustOutside) {
   EXPECT_NEAR(rm, std::cos(kPi / 8), 1e-12);
   EXPECT_TRUE(rig.mesh.contains(rig.walls, mid * ((rm - eps) / rm)));
   EXPECT_FALSE(rig.mesh.contains(rig.walls, mid * ((rm + 1e-3) / rm)));
-  // A bulged mesh: nodes pushed out, the closed surface grows with them.
+  // A bulged mesh: nodes pushed out, the closed surface grows with them (and contains() sees
+  // the nodes where they are now, not where its last call found them).
   const double v_before = rig.mesh.enclosed_volume(rig.walls);
+  EXPECT_FALSE(rig.mesh.contains(rig.walls, Vec3{{1.05, 0.0, 1.0}}));
   for (int j = 0; j < 8; ++j) {
     const NodeId n = rig.mesh.node(1, j);
     Vec3 x = rig.walls.node_position(n);
