@@ -227,6 +227,7 @@ class Walls {
     a.vec(planes_), a.vec(cylinders_), a.vec(pieces_), a.vec(loads_), a.vec(node_pos_), a.vec(node_vel_);
     a.pod(max_motion_), a.pod(version_);
     a.vec(plane_ref_), a.vec(cylinder_ref_), a.vec(node_ref_);
+    face_version_ = motion_version_ = ~std::uint64_t{0};  // (the pieces' lists found again: the version came with them)
   }
 
  private:
@@ -258,7 +259,7 @@ class Walls {
   std::vector<double> cert_disp_;  // refresh_piece_motion()'s scratch
   bool cert_own_ref_ = false;
   // refresh_piece_motion()'s pieces, listed at motion_version_: those on nodes, with node k of
-  // the i-th at motion_nodes_[k][i] (a loop the compiler runs in lanes), and the others.
+  // the i-th at motion_nodes_[k][i] (one loop over them, no branch on the kind), and the others.
   std::vector<PieceId> motion_mesh_, motion_rigid_;
   std::array<std::vector<NodeId>, Dim> motion_nodes_;
   std::uint64_t motion_version_ = ~std::uint64_t{0};
