@@ -742,11 +742,7 @@ template <class F, class Keep>
 void FlexibleMesh::for_each_closed_face(const Walls<3>& w, F&& f, Keep keep) const {
   const std::size_t per_ring = static_cast<std::size_t>(2 * np_);
   for (int k = bottom_; k < top_; ++k) {
-    if constexpr (std::is_pointer_v<Keep>) {
-      if (keep && !keep(k)) continue;
-    } else {
-      if (!keep(k)) continue;
-    }
+    if (!keep(k)) continue;
     for (std::size_t t = static_cast<std::size_t>(k) * per_ring; t < static_cast<std::size_t>(k + 1) * per_ring; ++t) {
       const auto& tn = tri_nodes_[t];
       f(w.node_position(nodes_[tn[0]]), w.node_position(nodes_[tn[1]]), w.node_position(nodes_[tn[2]]));
@@ -784,23 +780,22 @@ double FlexibleMesh::enclosed_volume(const Walls<3>& w) const {
 const FlexibleMesh::Bounds& FlexibleMesh::bounds(const Walls<3>& w) const {
   Bounds& b = bounds_;
   if (b.epoch == w.geometry_epoch()) return b;
-  const auto ring_range = [&](int k, double& lo, double& hi) {
-    for (int j = 0; j < np_; ++j) {
-      const double z = w.node_position(nodes_[local_node(k, j)])[2];
-      lo = std::min(lo, z);
-      hi = std::max(hi, z);
-    }
-  };
   const double inf = std::numeric_limits<double>::infinity();
-  b.rmax = 0.0, b.zmin = inf, b.zmax = -inf;
+  b.rmax = 0.0;
+  b.ring_zmin.assign(static_cast<std::size_t>(nl_ + 1), inf);
+  b.ring_zmax.assign(static_cast<std::size_t>(nl_ + 1), -inf);
   for (int k = bottom_; k <= top_; ++k) {
-    for (int j = 0; j < np_; ++j) b.rmax = std::max(b.rmax, horizontal_radius(w.node_position(nodes_[local_node(k, j)])));
-    ring_range(k, b.zmin, b.zmax);
+    double& lo = b.ring_zmin[static_cast<std::size_t>(k)];
+    double& hi = b.ring_zmax[static_cast<std::size_t>(k)];
+    for (int j = 0; j < np_; ++j) {
+      const Vec3& p = w.node_position(nodes_[local_node(k, j)]);
+      b.rmax = std::max(b.rmax, horizontal_radius(p));
+      lo = std::min(lo, p[2]);
+      hi = std::max(hi, p[2]);
+    }
   }
-  b.ring_zmin.assign(static_cast<std::size_t>(nl_), inf);
-  b.ring_zmax.assign(static_cast<std::size_t>(nl_), -inf);
-  for (int k = bottom_; k < top_; ++k)  // (wall ring k: node rings k and k + 1)
-    for (int m : {k, k + 1}) ring_range(m, b.ring_zmin[static_cast<std::size_t>(k)], b.ring_zmax[static_cast<std::size_t>(k)]);
+  b.zmin = *std::min_element(b.ring_zmin.begin(), b.ring_zmin.end());
+  b.zmax = *std::max_element(b.ring_zmax.begin(), b.ring_zmax.end());
   b.epoch = w.geometry_epoch();
   return b;
 }
@@ -823,9 +818,10 @@ bool FlexibleMesh::contains(const Walls<3>& w, const Vec3& x) const {
   constexpr double kEdge = 1e-9;  // of the barycentric weights and the ray parameter, relative
   int crossings = 0;
   bool unsure = false;
-  // (A wall ring whose nodes' axial range leaves out x holds no such face.)
+  // (A wall ring whose nodes' axial range, node rings k and k + 1, leaves out x holds no such face.)
   const auto holds_height = [&](int k) {
-    return bd.ring_zmin[static_cast<std::size_t>(k)] <= x[2] && x[2] <= bd.ring_zmax[static_cast<std::size_t>(k)];
+    const auto lo = static_cast<std::size_t>(k), hi = lo + 1;
+    return std::min(bd.ring_zmin[lo], bd.ring_zmin[hi]) <= x[2] && x[2] <= std::max(bd.ring_zmax[lo], bd.ring_zmax[hi]);
   };
   for_each_closed_face(w, [&](const Vec3& a, const Vec3& b, const Vec3& c) {
     if (unsure) return;

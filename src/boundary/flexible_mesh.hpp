@@ -205,15 +205,18 @@ class FlexibleMesh final : public LateralBoundary<3> {
   double triangle_axis_distance2(const Walls<3>& w, std::size_t t) const;
   double frustum(double zd, double rd, double zu, double ru) const;
   /// Signed volume / winding sum helpers over the closed surface: f(a, b, c) per outward face.
-  /// (Only the triangles of the wall rings k with keep(k), if given; the caps always.)
-  template <class F, class Keep = bool (*)(int)>
-  void for_each_closed_face(const Walls<3>& w, F&& f, Keep keep = nullptr) const;
-  // contains(): the nodes' bounding cylinder and each wall ring's axial range, found again when
-  // the walls' geometry changed (Walls::geometry_epoch).
+  /// (Only the triangles of the wall rings k with keep(k); the caps always.)
+  struct EveryRing {
+    bool operator()(int) const { return true; }
+  };
+  template <class F, class Keep = EveryRing>
+  void for_each_closed_face(const Walls<3>& w, F&& f, Keep keep = {}) const;
+  // contains(): the nodes' bounding cylinder and each active node ring's axial range, found
+  // again when the walls' geometry changed (Walls::geometry_epoch).
   struct Bounds {
     std::uint64_t epoch = ~std::uint64_t{0};
     double rmax = 0.0, zmin = 0.0, zmax = 0.0;
-    std::vector<double> ring_zmin, ring_zmax;  // by wall ring
+    std::vector<double> ring_zmin, ring_zmax;  // by node ring
   };
   mutable Bounds bounds_;
   const Bounds& bounds(const Walls<3>& w) const;

@@ -167,13 +167,7 @@ void Walls<Dim>::refresh_piece_motion() {
   const NodeId* const n2 = motion_nodes_[Dim - 1].data();  // (2D: node 1 again)
   const double* const d = disp.data();
   double* const out = piece_motion_.data();
-  auto motion = [&](std::size_t i) { return std::max(std::max(d[n0[i]], d[n1[i]]), d[n2[i]]); };
-  if (n_mesh > 0 && mesh[n_mesh - 1] - mesh[0] == n_mesh - 1) {  // one run of ids (a mesh added at once)
-    double* const run = out + mesh[0];
-    for (std::size_t i = 0; i < n_mesh; ++i) run[i] = motion(i);
-  } else {
-    for (std::size_t i = 0; i < n_mesh; ++i) out[mesh[i]] = motion(i);
-  }
+  for (std::size_t i = 0; i < n_mesh; ++i) out[mesh[i]] = std::max(std::max(d[n0[i]], d[n1[i]]), d[n2[i]]);
   piece_motion_fresh_ = true;
 }
 
