@@ -1893,13 +1893,15 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     faces_now.clear();
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
     // whether it touches (one-sided for triangles).
-    auto closest = [&](Candidate& c) {
+    // `past`: the node whose weight alone is below zero (past_one_edge), -1 if not known.
+    auto closest = [&](Candidate& c, int past) {
       const PieceId p = wall_piece_[c.entry];
       const Piece<Dim>& pc = W.piece(p);
-      if constexpr (Dim == 3)
-        c.cp = closest_on_triangle(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]),
-                                   W.node_position(pc.nodes[2]), pc.nodes);
-      else
+      if constexpr (Dim == 3) {
+        const Vec3 &a = W.node_position(pc.nodes[0]), &nb = W.node_position(pc.nodes[1]),
+                   &nc = W.node_position(pc.nodes[2]);
+        c.cp = past < 0 ? closest_on_triangle(x, a, nb, nc, pc.nodes) : closest_past_edge(x, a, nb, nc, pc.nodes, past);
+      } else
         c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]), pc.nodes[0],
                                      pc.nodes[1]);
       const double dist = std::sqrt(c.cp.distance2);
@@ -1938,21 +1940,22 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       return false;
     };
     // The edge of a triangle whose plane the centre projects past that edge's line only (one
-    // weight below zero by more than roundoff, two above): into `edge`, true if there is one.
+    // weight below zero by more than roundoff, two above): into `edge`; the node opposite it,
+    // -1 if there is none.
     auto past_one_edge = [&](const std::array<double, 3>& w, const std::array<NodeId, 3>& nodes, Feature& edge) {
       int k = -1;  // the node of the weight below zero
       for (int q = 0; q < 3; ++q) {
         const double wq = w[static_cast<std::size_t>(q)];
         if (wq < -kClear) {
-          if (k >= 0) return false;
+          if (k >= 0) return -1;
           k = q;
         } else if (!(wq > kClear)) {
-          return false;
+          return -1;
         }
       }
-      if (k < 0) return false;
-      edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)], nodes[static_cast<std::size_t>((k + 2) % 3)]);
-      return true;
+      if (k >= 0)
+        edge = detail::edge(nodes[static_cast<std::size_t>((k + 1) % 3)], nodes[static_cast<std::size_t>((k + 2) % 3)]);
+      return k;
     };
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
@@ -2005,7 +2008,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           // row holds: it would be dropped below whatever its closest point (held_by_a_face),
           // so it is cleared now, without a candidate (the membrane's usual case; the faces
           // after it in the row are asked once they are all known).
-          if (Feature edge; past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge) && a_face_holds(edge, nullptr)) {
+          if (Feature edge; past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge) >= 0 && a_face_holds(edge, nullptr)) {
             clear(e);
             continue;
           }
@@ -2028,7 +2031,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.distance = cd.distance;  // signed, like a plane
         c.touching = cd.distance < r;
       } else {
-        closest(c);  // a segment, or a triangle without a plane (degenerate)
+        closest(c, -1);  // a segment, or a triangle without a plane (degenerate)
       }
     }
     if constexpr (Dim == 3) {
@@ -2036,15 +2039,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       // zero by more than roundoff, two above) is closest to that edge, at a point of it or at
       // one of its two nodes. If a touching face contact's triangle holds the edge, the
       // contact would be dropped below whatever the point: its closest point is not needed
-      // (the membrane's usual case: a particle on one face near its neighbour's edge).
-      auto held_by_a_face = [&](const Candidate& c) {
-        Feature edge;
-        return past_one_edge(c.cp.weights, W.piece(wall_piece_[c.entry]).nodes, edge) && a_face_holds(edge, &c);
-      };
+      // (the membrane's usual case: a particle on one face near its neighbour's edge). One that
+      // is not held is closest to that edge: its closest point from that edge's tests only.
       for (Candidate& c : cand) {
         if (!c.pending) continue;
-        if (held_by_a_face(c)) continue;  // not touching: cleared below, as it would be dropped
-        closest(c);
+        Feature edge;
+        const int past = past_one_edge(c.cp.weights, W.piece(wall_piece_[c.entry]).nodes, edge);
+        if (past >= 0 && a_face_holds(edge, &c)) continue;  // not touching: cleared below, as it would be dropped
+        closest(c, past);
       }
     }
     bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex

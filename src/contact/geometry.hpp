@@ -55,6 +55,16 @@ inline Feature edge(NodeId a, NodeId b) {
   return Feature{FeatureKind::Edge, {std::min(a, b), std::max(a, b)}};
 }
 inline Feature vertex(NodeId a) { return Feature{FeatureKind::Vertex, {a, a}}; }
+/// The closest point q of a triangle to p: feature f, node weights (wa, wb, wc).
+[[gnu::always_inline]] inline ClosestPoint<3> closest_at(const Vec3& p, const Vec3& q, Feature f, double wa, double wb,
+                                                        double wc) {
+  ClosestPoint<3> out;
+  out.point = q;
+  out.feature = f;
+  out.weights = {wa, wb, wc};
+  out.distance2 = norm2(p - q);
+  return out;
+}
 }  // namespace detail
 
 /// Closest point of segment [a, b] to p.
@@ -85,41 +95,68 @@ template <int Dim>
 /// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
 [[gnu::always_inline]] inline ClosestPoint<3> closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b,
                                                                  const Vec3& c, std::array<NodeId, 3> n) {
-  ClosestPoint<3> out;
-  auto finish = [&](const Vec3& q, Feature f, double wa, double wb, double wc) {
-    out.point = q;
-    out.feature = f;
-    out.weights = {wa, wb, wc};
-    out.distance2 = norm2(p - q);
-    return out;
-  };
   const Vec3 ab = b - a, ac = c - a, ap = p - a;
   const double d1 = dot(ab, ap), d2 = dot(ac, ap);
-  if (d1 <= 0.0 && d2 <= 0.0) return finish(a, detail::vertex(n[0]), 1, 0, 0);
+  if (d1 <= 0.0 && d2 <= 0.0) return detail::closest_at(p, a, detail::vertex(n[0]), 1, 0, 0);
   const Vec3 bp = p - b;
   const double d3 = dot(ab, bp), d4 = dot(ac, bp);
-  if (d3 >= 0.0 && d4 <= d3) return finish(b, detail::vertex(n[1]), 0, 1, 0);
+  if (d3 >= 0.0 && d4 <= d3) return detail::closest_at(p, b, detail::vertex(n[1]), 0, 1, 0);
   const double vc = d1 * d4 - d3 * d2;
   if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
     const double v = d1 / (d1 - d3);
-    return finish(a + v * ab, detail::edge(n[0], n[1]), 1 - v, v, 0);
+    return detail::closest_at(p, a + v * ab, detail::edge(n[0], n[1]), 1 - v, v, 0);
   }
   const Vec3 cp = p - c;
   const double d5 = dot(ab, cp), d6 = dot(ac, cp);
-  if (d6 >= 0.0 && d5 <= d6) return finish(c, detail::vertex(n[2]), 0, 0, 1);
+  if (d6 >= 0.0 && d5 <= d6) return detail::closest_at(p, c, detail::vertex(n[2]), 0, 0, 1);
   const double vb = d5 * d2 - d1 * d6;
   if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
     const double w = d2 / (d2 - d6);
-    return finish(a + w * ac, detail::edge(n[0], n[2]), 1 - w, 0, w);
+    return detail::closest_at(p, a + w * ac, detail::edge(n[0], n[2]), 1 - w, 0, w);
   }
   const double va = d3 * d6 - d5 * d4;
   if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
     const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    return finish(b + w * (c - b), detail::edge(n[1], n[2]), 0, 1 - w, w);
+    return detail::closest_at(p, b + w * (c - b), detail::edge(n[1], n[2]), 0, 1 - w, w);
   }
   const double den = 1.0 / (va + vb + vc);
   const double v = vb * den, w = vc * den;
-  return finish(a + v * ab + w * ac, Feature{FeatureKind::Face, {}}, 1 - v - w, v, w);
+  return detail::closest_at(p, a + v * ab + w * ac, Feature{FeatureKind::Face, {}}, 1 - v - w, v, w);
+}
+
+/// closest_on_triangle for a p whose projection on the plane lies past the line of the edge
+/// opposite node k only (k = 0, 1, 2; the other two weights above zero). The closest point is
+/// then on that edge, at a point of it or at one of its nodes: only Ericson's tests of those
+/// three regions are made, in his order (the others fail past one edge), which gives the same
+/// point, feature and weights from four dot products instead of six. Roundoff that fails all
+/// three falls back to every test.
+[[gnu::always_inline]] inline ClosestPoint<3> closest_past_edge(const Vec3& p, const Vec3& a, const Vec3& b,
+                                                               const Vec3& c, std::array<NodeId, 3> n, int k) {
+  if (k == 2) return closest_on_triangle(p, a, b, c, n);  // (edge ab: its tests are his first three)
+  const Vec3 ab = b - a, ac = c - a, cp = p - c;
+  const double d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (k == 0) {  // edge bc
+    const Vec3 bp = p - b;
+    const double d3 = dot(ab, bp), d4 = dot(ac, bp);
+    if (d3 >= 0.0 && d4 <= d3) return detail::closest_at(p, b, detail::vertex(n[1]), 0, 1, 0);
+    if (d6 >= 0.0 && d5 <= d6) return detail::closest_at(p, c, detail::vertex(n[2]), 0, 0, 1);
+    const double va = d3 * d6 - d5 * d4;
+    if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+      const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+      return detail::closest_at(p, b + w * (c - b), detail::edge(n[1], n[2]), 0, 1 - w, w);
+    }
+  } else {  // edge ac
+    const Vec3 ap = p - a;
+    const double d1 = dot(ab, ap), d2 = dot(ac, ap);
+    if (d1 <= 0.0 && d2 <= 0.0) return detail::closest_at(p, a, detail::vertex(n[0]), 1, 0, 0);
+    if (d6 >= 0.0 && d5 <= d6) return detail::closest_at(p, c, detail::vertex(n[2]), 0, 0, 1);
+    const double vb = d5 * d2 - d1 * d6;
+    if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+      const double w = d2 / (d2 - d6);
+      return detail::closest_at(p, a + w * ac, detail::edge(n[0], n[2]), 1 - w, 0, w);
+    }
+  }
+  return closest_on_triangle(p, a, b, c, n);
 }
 
 // Inlined (FLEXDEM_INLINE): the wall rows called both out of line, for every platen and

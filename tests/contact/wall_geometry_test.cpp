@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <random>
 #include <utility>
 #include <vector>
@@ -47,6 +48,44 @@ TEST(TriangleClosestPoint, HypotenuseEdgeIsFound) {
   EXPECT_EQ(cp.feature.nodes[1], 9u);
   EXPECT_NEAR(cp.point[0], 0.5, 1e-15);
   EXPECT_NEAR(cp.distance2, 2 * 0.09, 1e-14);
+}
+
+TEST(TriangleClosestPoint, PastOneEdgeTheEdgesOwnTestsGiveTheSamePointFeatureAndWeights) {
+  // Random triangles (many obtuse) and centres around them: wherever the projection lies past
+  // one edge's line only, closest_past_edge is closest_on_triangle to the bit.
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  auto draw = [&] { return Vec3{{u(rng), u(rng), 0.3 * u(rng)}}; };
+  int compared = 0;
+  std::array<int, 3> by_kind{};  // face (none expected), edge, vertex
+  for (int trial = 0; trial < 20000; ++trial) {
+    const Vec3 a = draw(), b = draw(), c = draw(), p = 2.0 * draw();
+    const Vec3 n = cross(b - a, c - a);
+    const double twice = norm2(n);
+    if (twice < 1e-6) continue;
+    const std::array<double, 3> w{dot(cross(c - b, p - b), n) / twice, dot(cross(a - c, p - c), n) / twice,
+                                  dot(cross(b - a, p - a), n) / twice};
+    int k = -1, below = 0, above = 0;
+    for (int q = 0; q < 3; ++q) {
+      if (w[static_cast<std::size_t>(q)] < -1e-9) ++below, k = q;
+      if (w[static_cast<std::size_t>(q)] > 1e-9) ++above;
+    }
+    if (below != 1 || above != 2) continue;
+    const std::array<NodeId, 3> nodes{3, 1, 2};
+    const ClosestPoint<3> all = closest_on_triangle(p, a, b, c, nodes);
+    const ClosestPoint<3> past = closest_past_edge(p, a, b, c, nodes, k);
+    ASSERT_EQ(past.feature, all.feature) << "trial " << trial << ", past the edge opposite node " << k;
+    ASSERT_EQ(past.point, all.point) << "trial " << trial;
+    ASSERT_EQ(past.distance2, all.distance2) << "trial " << trial;
+    ASSERT_EQ(past.weights, all.weights) << "trial " << trial;
+    ASSERT_EQ(all.weights[static_cast<std::size_t>(k)], 0.0) << "on the edge opposite node " << k;
+    ++compared;
+    ++by_kind[static_cast<std::size_t>(all.feature.kind)];
+  }
+  EXPECT_GT(compared, 2000);
+  EXPECT_EQ(by_kind[0], 0);
+  EXPECT_GT(by_kind[1], 500);  // points of the edge
+  EXPECT_GT(by_kind[2], 500);  // and its nodes
 }
 
 /// One sphere (r = 0.1) over a square of two triangles sharing the diagonal (0,0)-(1,1).
