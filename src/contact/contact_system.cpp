@@ -551,11 +551,12 @@ template <class Distance2>
 void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2) {
   // An entry clear of its piece (a gap > 0) does not touch in the next pass, which would clear
   // its history: cleared here, so that a row skipped whole holds none (the same bits). Only
-  // mesh entries have a gap; the others keep -inf.
+  // mesh entries have a gap; the others keep -inf. (Written only where there is a history,
+  // which the normal force marks, as the pass's clear(): most entries hold none.)
   double least = std::numeric_limits<double>::infinity();
   for (std::uint32_t e = row.first; e < row.last; ++e) {
     if (on_nodes(walls.piece(wall_piece_[e]).kind)) wall_gap_[e] = std::sqrt(distance2(e)) - row.r0;
-    if (wall_gap_[e] > 0.0) {
+    if (wall_gap_[e] > 0.0 && wall_fn_[e] != 0.0) {
       wall_hist_[e] = ContactHistory<Dim>{};
       wall_fn_[e] = 0.0;
     }
