@@ -127,9 +127,10 @@ template <int Dim>
 /// closest_on_triangle for a p whose projection on the plane lies past the line of the edge
 /// opposite node k only (k = 0, 1, 2; the other two weights above zero). The closest point is
 /// then on that edge, at a point of it or at one of its nodes: only Ericson's tests of those
-/// three regions are made, in his order (the others fail past one edge), which gives the same
-/// point, feature and weights from four dot products instead of six. Roundoff that fails all
-/// three falls back to every test.
+/// three regions are made, in his order, which gives the same point, feature and weights from
+/// four dot products instead of six. (The others fail past one edge in exact arithmetic, and the
+/// wall pass's weights are clear of zero by far more than their roundoff but on a sliver.)
+/// Roundoff that fails all three falls back to every test.
 [[gnu::always_inline]] inline ClosestPoint<3> closest_past_edge(const Vec3& p, const Vec3& a, const Vec3& b,
                                                                const Vec3& c, std::array<NodeId, 3> n, int k) {
   if (k == 2) return closest_on_triangle(p, a, b, c, n);  // (edge ab: its tests are his first three)
