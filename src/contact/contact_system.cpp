@@ -495,6 +495,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       wall_fn_.push_back(0.0);
       wall_point_.push_back(V{});
       wall_gap_.push_back(-inf);
+      wall_held_.emplace_back();
       meshed = meshed || on_nodes(walls.piece(p).kind);
       if (at < q_end) {
         wall_hist_.back() = wall_hist_[at];
@@ -536,9 +537,23 @@ bool ContactSystem<Dim>::try_patch(const ParticleStore<Dim>& particles, Walls<Di
 
 template <int Dim>
 void ContactSystem<Dim>::recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls) {
+  // A held certificate still standing is carried over, less what its centre and pieces used
+  // of it since it was found (its margin to the new reference: the motions add); certify_held
+  // finds only the others again.
+  walls.refresh_piece_motion();
+  const std::span<const double> moved = walls.piece_motion();
   for (auto* rows : {&wall_rows_, &patched_rows_})
     for (WallRow& row : *rows) {
       if (!row.meshed || row.first == row.last) continue;
+      if constexpr (Dim == 3) {
+        const double dx = std::sqrt(norm2(particles.position[row.slot] - row.x0));
+        for (std::uint32_t e = row.first; e < row.last; ++e) {
+          HeldCertificate& h = wall_held_[e];
+          if (!(h.margin > 0.0)) continue;
+          h.margin = moved.empty() ? -std::numeric_limits<double>::infinity()
+                     : h.margin - dx - static_cast<double>(h.k) * std::max(moved[wall_piece_[e]], moved[h.across]);
+        }
+      }
       row.x0 = particles.position[row.slot];
       row.r0 = particles.radius[row.slot];
       certify(row, walls, [&](std::uint32_t e) { return closest_on_piece(walls, wall_piece_[e], row.x0).distance2; });
@@ -563,6 +578,66 @@ void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance
     least = std::min(least, wall_gap_[e]);
   }
   row.min_gap = least;
+  if constexpr (Dim == 3) certify_held(row, walls);
+}
+
+template <int Dim>
+void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& walls) {
+  if constexpr (Dim == 3) {
+    // A node moving up to a tenth of the shortest side (of either triangle) keeps the bound's
+    // planes from folding. What is left of the margin keeps both projections' weights clear of
+    // the pass's 1e-9 (their roundoff far below), and the projection a millionth of the radius
+    // from the shared edge's line: were the face across not touching, this entry's distance
+    // (at least that of the face's plane and that in-plane distance, squared and summed) is
+    // then above the radius by far more than roundoff. Entries farther than a quarter radius
+    // from their triangle are left to their gaps (counted on the 3D presets: a held
+    // certificate clears no more of them; half the certificates found).
+    constexpr double kFraction = 0.1, kWeightMargin = 4e-9, kEdgeMargin = 1e-6, kFarGap = 0.25;
+    auto triangle = [&](PieceId p) {
+      const Piece<Dim>& pc = walls.piece(p);
+      return pc.active && pc.kind == PieceKind::Triangle;
+    };
+    auto node = [&](PieceId p, int k) -> const Vec3& {
+      return walls.node_position(walls.piece(p).nodes[static_cast<std::size_t>(k)]);
+    };
+    auto past_lines = [&](PieceId p, int& past) { return lines_past(row.x0, node(p, 0), node(p, 1), node(p, 2), past); };
+    auto lines = [&](PieceId p) { return edge_lines(row.x0, node(p, 0), node(p, 1), node(p, 2), kFraction); };
+    for (std::uint32_t e = row.first; e < row.last; ++e) {
+      HeldCertificate& cert = wall_held_[e];
+      if (cert.margin > 0.0) continue;  // carried over (recertify)
+      cert = HeldCertificate{};
+      const PieceId g = wall_piece_[e];
+      int past = -1;  // the node of g opposite the one edge whose line the projection is past
+      if (!triangle(g) || !(wall_gap_[e] <= kFarGap * row.r0) || past_lines(g, past) != 1) continue;
+      const auto& gn = walls.piece(g).nodes;
+      const NodeId s = gn[static_cast<std::size_t>((past + 1) % 3)], t = gn[static_cast<std::size_t>((past + 2) % 3)];
+      for (std::uint32_t f = row.first; f < row.last; ++f) {  // the triangle across that edge
+        const PieceId q = wall_piece_[f];
+        if (q == g || !triangle(q)) continue;
+        const auto& qn = walls.piece(q).nodes;
+        auto has = [&](NodeId m) { return qn[0] == m || qn[1] == m || qn[2] == m; };
+        if (!has(s) || !has(t)) continue;
+        int none = -1;
+        if (past_lines(q, none) != 0) break;  // not onto its interior
+        const EdgeLines lg = lines(g), lq = lines(q);
+        if (!lg.valid || !lq.valid) break;
+        double margin = -lg.d[static_cast<std::size_t>(past)], k = 0.0;
+        for (int j = 0; j < 3; ++j) {
+          const auto u = static_cast<std::size_t>(j);
+          if (j != past) margin = std::min(margin, lg.d[u]);
+          margin = std::min(margin, lq.d[u]);
+          k = std::max({k, lg.k_node[u], lq.k_node[u]});
+        }
+        margin -= kWeightMargin * std::max(lg.longest, lq.longest) + kEdgeMargin * row.r0;
+        // (k times the motion below the margin: the motion below delta_max)
+        margin = std::min(margin, k * std::min(lg.delta_max, lq.delta_max));
+        float kf = static_cast<float>(k);  // (rounded up)
+        if (static_cast<double>(kf) < k) kf = std::nextafter(kf, std::numeric_limits<float>::infinity());
+        if (margin > 0.0) cert = {margin, kf, q};
+        break;
+      }
+    }
+  }
 }
 
 template <int Dim>
@@ -1061,6 +1136,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   reserve_for(wall_fn_, near.size());
   reserve_for(wall_point_, near.size());
   reserve_for(wall_gap_, near.size());
+  reserve_for(wall_held_, near.size());
   counting_csr(n, near, wall_start_, near_rows_);
   sort_rows(wall_start_, near_rows_, [](const NearPiece& c) { return c.order(); });
   const std::size_t nw = near_rows_.size();
@@ -1080,6 +1156,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   wall_fn_.assign(nw, 0.0);
   wall_point_.assign(nw, V{});
   wall_gap_.assign(nw, -std::numeric_limits<double>::infinity());
+  wall_held_.assign(nw, HeldCertificate{});
   for (std::size_t k = 0; k < n; ++k) {
     const std::uint32_t b = wall_start_[k], e_end = wall_start_[k + 1];
     if (b == e_end) continue;
@@ -1972,6 +2049,17 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           g > 0.0 && g * g > moved2) {
         clear(e);
         continue;
+      }
+      if constexpr (Dim == 3) {
+        // Held by the triangle across an edge while the last classification stands (see
+        // HeldCertificate): nothing of it is read.
+        if (const HeldCertificate& h = wall_held_[e]; h.margin > 0.0) {
+          const double moved = piece_moved ? std::max(piece_moved[p], piece_moved[h.across]) : moved_most;
+          if (const double g = h.margin - static_cast<double>(h.k) * moved; g > 0.0 && g * g > moved2) {
+            clear(e);
+            continue;
+          }
+        }
       }
       const PieceKind kind = W.piece(p).kind;
       if constexpr (Dim == 3) {

@@ -365,6 +365,8 @@ class ContactSystem {
   /// centre row.x0, the radius row.r0), its least, and the histories of entries clear of their pieces.
   template <class Distance2>
   void certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2);
+  /// The row's HeldCertificates (3D), from row.x0 and the nodes where they are now.
+  void certify_held(const WallRow& row, const Walls<Dim>& walls);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
 
@@ -404,6 +406,20 @@ class ContactSystem {
   // convex combinations of its nodes), so while those and the growth of the radius add up to
   // less, the entry cannot touch and the pass skips it.
   std::vector<double> wall_gap_;
+  // Per entry of a triangle (3D): a certificate that the entry touches nothing the pass would
+  // apply, found with the gaps (certify). The centre projected past the line of one edge only
+  // of the entry's triangle, onto the interior of the triangle across that edge, itself an
+  // entry of the row (`across`). Then the entry's closest point is on that edge, which the
+  // other triangle holds: were it touching, a face contact there holds it (dropped), and
+  // were that not touching, neither is this. Both projections keep their sides while the
+  // centre's displacement plus `k` times the larger of the two pieces' motions is below
+  // `margin` (-inf: no certificate).
+  struct HeldCertificate {
+    double margin = -std::numeric_limits<double>::infinity();
+    float k = 0.0f;
+    PieceId across = 0;
+  };
+  std::vector<HeldCertificate> wall_held_;
   struct WallRow {
     std::uint32_t slot, first, last;  // a slot with candidates and its entries [first, last)
     bool meshed;                      // some of them segments or triangles

@@ -198,4 +198,24 @@ FLEXDEM_INLINE CylinderDistance<Dim> cylinder_distance(const Cylinder& c, const 
 template <int Dim>
 ClosestPoint<Dim> closest_on_piece(const Walls<Dim>& walls, PieceId piece, const Vec<Dim>& p);
 
+/// Where the projection of p on a triangle's plane lies against the lines of its three edges,
+/// and how far the nodes may move before that can change. `d[k]`: the signed distance in the
+/// plane from the line of the edge opposite node k (> 0 on node k's side). While each node
+/// moves by at most delta <= `delta_max` and p by at most dx, each d[k] moves by at most
+/// dx + k_node[k] * delta (its line turns with the plane and the edge: see geometry.cpp).
+/// `valid`: false for a triangle too thin for such a bound (its plane could fold under
+/// delta_max), whose d and k_node are then not set.
+struct EdgeLines {
+  std::array<double, 3> d{};
+  std::array<double, 3> k_node{};
+  double delta_max = 0.0;
+  double longest = 0.0;  // the longest side
+  bool valid = false;
+};
+/// `fraction`: delta_max as a share of the shortest side.
+EdgeLines edge_lines(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, double fraction);
+/// How many of the triangle's edge lines the projection of p on its plane is past or on (from
+/// the signs alone: none, the interior); `past`: the node opposite the last such edge.
+int lines_past(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, int& past);
+
 }  // namespace flexdem

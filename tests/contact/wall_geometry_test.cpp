@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <array>
 #include <random>
 #include <utility>
@@ -86,6 +87,68 @@ TEST(TriangleClosestPoint, PastOneEdgeTheEdgesOwnTestsGiveTheSamePointFeatureAnd
   EXPECT_EQ(by_kind[0], 0);
   EXPECT_GT(by_kind[1], 500);  // points of the edge
   EXPECT_GT(by_kind[2], 500);  // and its nodes
+}
+
+TEST(EdgeLines, EachLineMovesNoMoreThanItsBoundWhenTheNodesAndThePointMove) {
+  // Random triangles (many obtuse, some thin) and points around them; each node moved by up to
+  // delta (at most delta_max), most of it across the plane (which turns it most), and the point
+  // by dx: every signed distance from an edge's line moves by at most dx + k_node delta. The
+  // signs are those of lines_past. The largest share of its bound a move used is reported: the
+  // bound is not loose by orders of magnitude.
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  auto draw = [&] { return Vec3{{u(rng), u(rng), 0.3 * u(rng)}}; };
+  auto unit = [&] {
+    Vec3 v;
+    do v = Vec3{{u(rng), u(rng), u(rng)}};
+    while (norm2(v) > 1.0 || norm2(v) < 1e-4);
+    return v / norm(v);
+  };
+  int checked = 0, thin = 0;
+  double used_most = 0.0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    const std::array<Vec3, 3> node{draw(), draw(), draw()};
+    const Vec3 p = 2.0 * draw();
+    const EdgeLines before = edge_lines(p, node[0], node[1], node[2], 0.1);
+    if (!before.valid) {
+      ++thin;
+      continue;
+    }
+    int past = -1;
+    const int count = lines_past(p, node[0], node[1], node[2], past);
+    int expected = 0;
+    for (int k = 0; k < 3; ++k) expected += before.d[static_cast<std::size_t>(k)] > 0.0 ? 0 : 1;
+    ASSERT_EQ(count, expected) << "trial " << trial;
+    if (count > 0) {
+      ASSERT_LE(before.d[static_cast<std::size_t>(past)], 0.0);
+    }
+    const Vec3 normal = cross(node[1] - node[0], node[2] - node[0]) / norm(cross(node[1] - node[0], node[2] - node[0]));
+    for (int move = 0; move < 4; ++move) {
+      const double delta = before.delta_max * (move == 0 ? 1.0 : 0.5 * (1.0 + u(rng)));
+      std::array<Vec3, 3> moved = node;
+      for (Vec3& x : moved) {
+        const Vec3 dir = move % 2 == 0 ? (u(rng) > 0.0 ? 1.0 : -1.0) * normal : unit();
+        x += delta * dir;
+      }
+      const double dx = 0.05 * (1.0 + u(rng));
+      const Vec3 q = p + dx * unit();
+      // (the moved triangle's distances from their definition: the in-plane normal of each edge)
+      const Vec3 n = cross(moved[1] - moved[0], moved[2] - moved[0]) / norm(cross(moved[1] - moved[0], moved[2] - moved[0]));
+      for (std::size_t k = 0; k < 3; ++k) {
+        const Vec3 &from = moved[(k + 1) % 3], &to = moved[(k + 2) % 3];
+        const double after = dot(cross(n, to - from), q - from) / norm(to - from);
+        const double change = std::abs(after - before.d[k]);
+        const double bound = dx + before.k_node[k] * delta;
+        ASSERT_LE(change, bound * (1.0 + 1e-12) + 1e-14) << "trial " << trial << " edge " << k;
+        used_most = std::max(used_most, (change - dx) / (bound - dx));
+      }
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 40000);
+  EXPECT_GT(thin, 10);  // (some triangles too thin for a bound)
+  EXPECT_GT(used_most, 0.05);
+  std::printf("largest share of the node term used: %.3f\n", used_most);
 }
 
 /// One sphere (r = 0.1) over a square of two triangles sharing the diagonal (0,0)-(1,1).
@@ -278,6 +341,96 @@ TEST(MeshContacts, MatchTheRuleAtRandomCentresNearAFoldedMeshOfObtuseTriangles) 
   // The draws reach the cases that matter: contacts, and centres touching two pieces at once.
   EXPECT_GT(touching, 1000u);
   EXPECT_GT(several, 100u);
+}
+
+TEST(MeshContacts, MatchTheRuleWhileTheNodesAndTheCentreMoveUnderTheLists) {
+  // The certificates that let the pass skip entries (gaps, held entries) over many steps: a
+  // sphere (r = 0.1) pressed onto a square of two triangles sharing the diagonal, swinging
+  // across and along it while the four nodes sway in and out of the plane, the lists patched
+  // or rebuilt only when the skins require it. At every step the pass's contacts are the rule's.
+  Simulation<3> sim{SimulationSettings<3>{}};
+  auto& w = sim.walls();
+  const std::array<Vec3, 4> base{Vec3{{0, 0, 0}}, Vec3{{1, 0, 0}}, Vec3{{1, 1, 0}}, Vec3{{0, 1, 0}}};
+  std::array<NodeId, 4> id{};
+  for (std::size_t k = 0; k < 4; ++k) id[k] = w.add_node(base[k]);
+  w.add_piece({id[0], id[2], id[1]});  // outward -z: the particles at z > 0
+  w.add_piece({id[0], id[3], id[2]});
+  const double r = 0.1;
+  sim.particles().add(0, Vec3{{0.5, 0.5, 0.09}}, r, 2650.0);
+  sim.initialize();
+  const double kn = sim.contacts().settings().wall[0].kn;
+  std::size_t touching = 0, near_the_edge = 0;
+  for (int step = 0; step < 8000; ++step) {
+    const double t = 1e-3 * step;
+    for (std::size_t k = 0; k < 4; ++k) {
+      const double phase = static_cast<double>(k);
+      w.set_node_position(id[k], base[k] + Vec3{{0.01 * std::sin(3.1 * t + phase), 0.01 * std::cos(2.3 * t + 2 * phase),
+                                                 0.015 * std::sin(1.7 * t + 1.3 * phase)}});
+    }
+    const double across = 0.12 * std::sin(0.9 * t), along = 0.25 * std::sin(0.37 * t), h = 1.0 / std::sqrt(2.0);
+    const Vec3 x{{0.5 + h * (along + across), 0.5 + h * (along - across), 0.088 + 0.01 * std::sin(2.9 * t)}};
+    sim.particles().position[0] = x;
+    sim.contacts().refresh(sim.particles(), w);
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), w, StepContext{.dt = sim.dt()});
+    const auto [count, overlaps] = mesh_contacts_by_the_rule(w, x, r);
+    ASSERT_EQ(sim.contacts().stats().wall_contacts, count) << "step " << step;
+    ASSERT_NEAR(w.load(0).normal_force + w.load(1).normal_force, kn * overlaps, 1e-9 * kn * r) << "step " << step;
+    touching += count > 0;
+    near_the_edge += count > 0 && std::abs(across) < 0.08;
+  }
+  EXPECT_GT(touching, 4000u);
+  EXPECT_GT(near_the_edge, 2000u);
+  EXPECT_GT(sim.contacts().stats().patches, 10u);  // the lists' life used up, again and again
+}
+
+TEST(MeshContacts, ACertificateCarriedByAPatchKeepsOnlyWhatIsLeftOfIt) {
+  // Sphere B (r = 0.1) rests on triangle F of a square folded into a ridge, 3 mm from the edge
+  // F shares with G: G's closest point is on that edge, held by F's face contact (certified).
+  // B moves 1.8 mm towards the edge; sphere A, far away, moves past its skin and is patched,
+  // which carries B's certificate over (B's own row is not patched: it moved less than its
+  // patch threshold). B then moves 1.8 mm more, 0.6 mm past the edge's line: now the closest
+  // point of both triangles is on the edge, one contact whose load they share. Fails if the
+  // carried certificate kept its first margin (G then cleared: F takes the whole load).
+  Simulation<3> sim{SimulationSettings<3>{}};
+  auto& w = sim.walls();
+  const NodeId a = w.add_node(Vec3{{0, 0, 0}}), b = w.add_node(Vec3{{1, 0, 0}});
+  const NodeId c = w.add_node(Vec3{{1, 1, 0}}), d = w.add_node(Vec3{{0, 1, -0.05}});  // G falls away (a ridge)
+  w.add_piece({a, c, b});  // F (y < x), outward -z: the particles at z > 0
+  w.add_piece({a, d, c});  // G (y > x)
+  const double r = 0.1, m0 = 0.003;
+  const Vec3 across = Vec3{{1, -1, 0}} / std::sqrt(2.0);  // from the edge into F
+  auto centre = [&](double from_edge) { return Vec3{{0.5, 0.5, 0.09}} + from_edge * across; };
+  sim.particles().add(0, centre(m0), r, 2650.0);
+  sim.particles().add(1, Vec3{{5, 5, 1}}, r, 2650.0);
+  sim.initialize();
+  const double kn = sim.contacts().settings().wall[0].kn;
+  const std::size_t b_slot = sim.particles().position[0] == centre(m0) ? 0 : 1, a_slot = 1 - b_slot;
+  auto pass = [&] {
+    sim.contacts().refresh(sim.particles(), w);
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), w, StepContext{.dt = sim.dt()});
+    return mesh_contacts_by_the_rule(w, sim.particles().position[b_slot], r);
+  };
+  auto check = [&](const char* when) {
+    const auto [count, overlaps] = pass();
+    EXPECT_EQ(sim.contacts().stats().wall_contacts, count) << when;
+    EXPECT_NEAR(w.load(0).normal_force + w.load(1).normal_force, kn * overlaps, 1e-9 * kn * r) << when;
+    return count;
+  };
+  EXPECT_EQ(check("listed"), 1u);
+  const std::size_t rebuilds = sim.contacts().stats().rebuilds, patches = sim.contacts().stats().patches;
+  sim.particles().position[b_slot] = centre(0.4 * m0);
+  check("towards the edge");
+  sim.particles().position[a_slot][0] += 0.05;
+  check("A patched");
+  EXPECT_EQ(sim.contacts().stats().patches, patches + 1);
+  sim.particles().position[b_slot] = centre(-0.2 * m0);
+  EXPECT_EQ(check("past the edge's line"), 1u);
+  EXPECT_GT(w.load(1).normal_force, 0.0);
+  EXPECT_EQ(w.load(0).normal_force, w.load(1).normal_force);  // (split in halves)
+  EXPECT_EQ(sim.contacts().stats().rebuilds, rebuilds);
+  EXPECT_EQ(sim.contacts().stats().patches, patches + 1);
 }
 
 TEST(SharedEdge, AFaceContactDoesNotHideTheNeighboursOtherEdge) {
