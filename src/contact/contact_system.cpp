@@ -1972,7 +1972,9 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
     // whether it touches (one-sided for triangles).
     // `past`: the node whose weight alone is below zero (past_one_edge), -1 if not known.
-    auto closest = [&](Candidate& c, int past) {
+    // Inlined: called from two places it was a call, with a vzeroupper before it and a third
+    // of its samples at the return (3D WSA preset: wall rows -0.0015 to -0.003 pair times).
+    auto closest = [&](Candidate& c, int past) __attribute__((always_inline)) {
       const PieceId p = wall_piece_[c.entry];
       const Piece<Dim>& pc = W.piece(p);
       if constexpr (Dim == 3) {
