@@ -602,6 +602,7 @@ void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& wall
     };
     auto past_lines = [&](PieceId p, int& past) { return lines_past(row.x0, node(p, 0), node(p, 1), node(p, 2), past); };
     auto lines = [&](PieceId p) { return edge_lines(row.x0, node(p, 0), node(p, 1), node(p, 2), kFraction); };
+    if (row.min_gap > kFarGap * row.r0) return;  // every entry left to its gap (those carried stand)
     for (std::uint32_t e = row.first; e < row.last; ++e) {
       HeldCertificate& cert = wall_held_[e];
       if (cert.margin > 0.0) continue;  // carried over (recertify)
