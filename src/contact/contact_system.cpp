@@ -632,6 +632,7 @@ void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& wall
         margin -= kWeightMargin * std::max(lg.longest, lq.longest) + kEdgeMargin * row.r0;
         // (k times the motion below the margin: the motion below delta_max)
         margin = std::min(margin, k * std::min(lg.delta_max, lq.delta_max));
+        if (!(k < 1e30)) break;  // (a sliver's: kept in a float below)
         float kf = static_cast<float>(k);  // (rounded up)
         if (static_cast<double>(kf) < k) kf = std::nextafter(kf, std::numeric_limits<float>::infinity());
         if (margin > 0.0) cert = {margin, kf, q};
