@@ -578,7 +578,7 @@ void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance
     least = std::min(least, wall_gap_[e]);
   }
   row.min_gap = least;
-  if constexpr (Dim == 3) certify_held(row, walls);
+  certify_held(row, walls);
 }
 
 template <int Dim>
@@ -611,13 +611,10 @@ void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& wall
       int past = -1;  // the node of g opposite the one edge whose line the projection is past
       if (!triangle(g) || !(wall_gap_[e] <= kFarGap * row.r0) || past_lines(g, past) != 1) continue;
       const auto& gn = walls.piece(g).nodes;
-      const NodeId s = gn[static_cast<std::size_t>((past + 1) % 3)], t = gn[static_cast<std::size_t>((past + 2) % 3)];
+      const Feature edge = detail::edge(gn[static_cast<std::size_t>((past + 1) % 3)], gn[static_cast<std::size_t>((past + 2) % 3)]);
       for (std::uint32_t f = row.first; f < row.last; ++f) {  // the triangle across that edge
         const PieceId q = wall_piece_[f];
-        if (q == g || !triangle(q)) continue;
-        const auto& qn = walls.piece(q).nodes;
-        auto has = [&](NodeId m) { return qn[0] == m || qn[1] == m || qn[2] == m; };
-        if (!has(s) || !has(t)) continue;
+        if (q == g || !triangle(q) || !piece_has_feature(walls.piece(q).nodes, 3, edge)) continue;
         int none = -1;
         if (past_lines(q, none) != 0) break;  // not onto its interior
         const EdgeLines lg = lines(g), lq = lines(q);
