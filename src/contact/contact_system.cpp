@@ -448,38 +448,66 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
   // piece's motion since the build added (the rule of a build, for the piece where it was
   // then). Their gaps are left to recertify(), which follows (and clears the histories of
   // entries clear of their pieces). The mesh pieces' boxes, skins and motions once.
-  const double rigid = walls.rigid_motion();
+  const double rigid = walls.rigid_motion(), inf = std::numeric_limits<double>::infinity();
   std::vector<MeshBox> mesh;
-  for (PieceId p = 0; p < walls.piece_count(); ++p)
-    if (walls.piece(p).active && on_nodes(walls.piece(p).kind)) mesh.push_back(mesh_box(walls, p, node_skin_));
+  std::vector<PieceId> solid;  // the planes and cylinders
+  for (PieceId p = 0; p < walls.piece_count(); ++p) {
+    const Piece<Dim>& pc = walls.piece(p);
+    if (!pc.active) continue;
+    if (on_nodes(pc.kind)) mesh.push_back(mesh_box(walls, p, node_skin_));
+    else solid.push_back(p);
+  }
+  // The boxes kBlock at a time (a membrane's pieces lie in piece order around its rings), each
+  // block's the union of its boxes widened by their skins and motions, and by a little more
+  // than the roundoff of the sums: a centre farther than its own reach from a block's is clear
+  // of every piece in it. (One box after another, a patch spent 0.35 ms of its 1.1 on the 3D
+  // WSA preset's 1,600 triangles.)
+  constexpr std::size_t kBlock = 16;
+  std::vector<std::pair<V, V>> blocks((mesh.size() + kBlock - 1) / kBlock);
+  for (std::size_t k = 0; k < blocks.size(); ++k) {
+    auto& [lo, hi] = blocks[k];
+    for (int d = 0; d < Dim; ++d) lo[d] = inf, hi[d] = -inf;
+    for (std::size_t m = k * kBlock; m < std::min(mesh.size(), (k + 1) * kBlock); ++m) {
+      const MeshBox& b = mesh[m];
+      for (int d = 0; d < Dim; ++d) {
+        lo[d] = std::min(lo[d], b.lo[d] - (b.skin + b.moved));
+        hi[d] = std::max(hi[d], b.hi[d] + (b.skin + b.moved));
+      }
+    }
+    for (int d = 0; d < Dim; ++d) {
+      const double slack = 1e-9 * (std::abs(lo[d]) + std::abs(hi[d]));
+      lo[d] -= slack, hi[d] += slack;
+    }
+  }
   // The particles whose rows change: the patched ones and the plan's.
   std::vector<std::uint32_t> rows = plan.slots;
   rows.insert(rows.end(), plan.rows.begin(), plan.rows.end());
-  const double inf = std::numeric_limits<double>::infinity();
   std::vector<NearPiece> near;
   for (const std::uint32_t i : rows) {
     const V x = pos_at_build_[i];
     near.clear();
-    std::size_t m = 0;
-    for (PieceId p = 0; p < walls.piece_count(); ++p) {
+    for (const PieceId p : solid) {
       const Piece<Dim>& pc = walls.piece(p);
-      if (!pc.active) continue;
       if (pc.kind == PieceKind::Plane) {
         if (plane_distance(walls.plane_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p});
-        continue;
-      }
-      if (pc.kind == PieceKind::Cylinder) {
+      } else if (pc.kind == PieceKind::Cylinder) {
         if (cylinder_distance(walls.cylinder_of(p), x).distance < reach_[i] + half + rigid) near.push_back({p});
-        continue;
       }
-      while (mesh[m].piece != p) ++m;  // (the boxes in piece order)
-      const MeshBox& b = mesh[m];
-      const double reach = reach_[i] + b.skin + b.moved;
-      bool apart = false;
-      for (int d = 0; d < Dim; ++d) apart = apart || x[d] < b.lo[d] - reach || x[d] > b.hi[d] + reach;
-      if (apart) continue;
-      if (const ClosestPoint<Dim> cp = closest_on_piece(walls, p, x); cp.distance2 < reach * reach)
-        near.push_back({p, cp.distance2, cp.feature.kind == FeatureKind::Face});
+    }
+    for (std::size_t k = 0; k < blocks.size(); ++k) {
+      const auto& [lo, hi] = blocks[k];
+      bool clear = false;
+      for (int d = 0; d < Dim; ++d) clear = clear || x[d] < lo[d] - reach_[i] || x[d] > hi[d] + reach_[i];
+      if (clear) continue;
+      for (std::size_t m = k * kBlock; m < std::min(mesh.size(), (k + 1) * kBlock); ++m) {
+        const MeshBox& b = mesh[m];
+        const double reach = reach_[i] + b.skin + b.moved;
+        bool apart = false;
+        for (int d = 0; d < Dim; ++d) apart = apart || x[d] < b.lo[d] - reach || x[d] > b.hi[d] + reach;
+        if (apart) continue;
+        if (const ClosestPoint<Dim> cp = closest_on_piece(walls, b.piece, x); cp.distance2 < reach * reach)
+          near.push_back({b.piece, cp.distance2, cp.feature.kind == FeatureKind::Face});
+      }
     }
     std::sort(near.begin(), near.end(), [](const NearPiece& a, const NearPiece& b) { return a.order() < b.order(); });
     WallRow* old = row_of(i);  // of its last patch, or of the build
@@ -556,21 +584,29 @@ void ContactSystem<Dim>::recertify(const ParticleStore<Dim>& particles, Walls<Di
       }
       row.x0 = particles.position[row.slot];
       row.r0 = particles.radius[row.slot];
-      certify(row, walls, [&](std::uint32_t e) { return closest_on_piece(walls, wall_piece_[e], row.x0).distance2; });
+      certify(row, walls, [&](std::uint32_t e) {
+        const ClosestPoint<Dim> cp = closest_on_piece(walls, wall_piece_[e], row.x0);
+        return NearPiece{wall_piece_[e], cp.distance2, cp.feature.kind == FeatureKind::Face};
+      });
     }
   walls.reset_certificates();
 }
 
 template <int Dim>
-template <class Distance2>
-void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2) {
+template <class Nearest>
+void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Nearest&& nearest) {
   // An entry clear of its piece (a gap > 0) does not touch in the next pass, which would clear
   // its history: cleared here, so that a row skipped whole holds none (the same bits). Only
   // mesh entries have a gap; the others keep -inf. (Written only where there is a history,
   // which the normal force marks, as the pass's clear(): most entries hold none.)
   double least = std::numeric_limits<double>::infinity();
+  row_face_.assign(row.last - row.first, 0);
   for (std::uint32_t e = row.first; e < row.last; ++e) {
-    if (on_nodes(walls.piece(wall_piece_[e]).kind)) wall_gap_[e] = std::sqrt(distance2(e)) - row.r0;
+    if (on_nodes(walls.piece(wall_piece_[e]).kind)) {
+      const NearPiece near = nearest(e);
+      wall_gap_[e] = std::sqrt(near.distance2) - row.r0;
+      row_face_[e - row.first] = near.face;
+    }
     if (wall_gap_[e] > 0.0 && wall_fn_[e] != 0.0) {
       wall_hist_[e] = ContactHistory<Dim>{};
       wall_fn_[e] = 0.0;
@@ -578,11 +614,11 @@ void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Distance
     least = std::min(least, wall_gap_[e]);
   }
   row.min_gap = least;
-  certify_held(row, walls);
+  certify_held(row, walls, row_face_.data());
 }
 
 template <int Dim>
-void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& walls) {
+void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& walls, const std::uint8_t* face) {
   if constexpr (Dim == 3) {
     // A node moving up to a tenth of the shortest side (of either triangle) keeps the bound's
     // planes from folding. What is left of the margin keeps both projections' weights clear of
@@ -609,14 +645,14 @@ void ContactSystem<Dim>::certify_held(const WallRow& row, const Walls<Dim>& wall
       cert = HeldCertificate{};
       const PieceId g = wall_piece_[e];
       int past = -1;  // the node of g opposite the one edge whose line the projection is past
-      if (!triangle(g) || !(wall_gap_[e] <= kFarGap * row.r0) || past_lines(g, past) != 1) continue;
+      if (face[e - row.first] || !triangle(g) || !(wall_gap_[e] <= kFarGap * row.r0) || past_lines(g, past) != 1)
+        continue;
       const auto& gn = walls.piece(g).nodes;
       const Feature edge = detail::edge(gn[static_cast<std::size_t>((past + 1) % 3)], gn[static_cast<std::size_t>((past + 2) % 3)]);
       for (std::uint32_t f = row.first; f < row.last; ++f) {  // the triangle across that edge
         const PieceId q = wall_piece_[f];
         if (q == g || !triangle(q) || !piece_has_feature(walls.piece(q).nodes, 3, edge)) continue;
-        int none = -1;
-        if (past_lines(q, none) != 0) break;  // not onto its interior
+        if (!face[f - row.first]) break;  // not onto its interior (the margin below checks it)
         const EdgeLines lg = lines(g), lq = lines(q);
         if (!lg.valid || !lq.valid) break;
         double margin = -lg.d[static_cast<std::size_t>(past)], k = 0.0;
@@ -1188,7 +1224,7 @@ void ContactSystem<Dim>::rebuild(const ParticleStore<Dim>& particles, Walls<Dim>
   // The mesh entries' gaps and each meshed row's least (after the histories came over), from the
   // distances the search found (row.x0: the centre it saw).
   for (WallRow& row : wall_rows_)
-    if (row.meshed) certify(row, walls, [&](std::uint32_t e) { return near_rows_[e].distance2; });
+    if (row.meshed) certify(row, walls, [&](std::uint32_t e) { return near_rows_[e]; });
   row_id_.assign(particles.id.begin(), particles.id.end());
   pos_at_build_ = particles.position;
   radius_at_build_ = particles.radius;

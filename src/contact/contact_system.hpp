@@ -361,12 +361,14 @@ class ContactSystem {
   /// would otherwise leave the certificate of wall_rows (gaps less the motion since the build)
   /// skipping less and less.
   void recertify(const ParticleStore<Dim>& particles, Walls<Dim>& walls);
-  /// A meshed row's gaps from each entry's squared centre-piece distance distance2(e) (the
-  /// centre row.x0, the radius row.r0), its least, and the histories of entries clear of their pieces.
-  template <class Distance2>
-  void certify(WallRow& row, const Walls<Dim>& walls, Distance2&& distance2);
-  /// The row's HeldCertificates (3D), from row.x0 and the nodes where they are now.
-  void certify_held(const WallRow& row, const Walls<Dim>& walls);
+  /// A meshed row's gaps from each entry's squared centre-piece distance and whether that is to
+  /// its face, nearest(e) (a NearPiece; the centre row.x0, the radius row.r0), its least, and the
+  /// histories of entries clear of their pieces.
+  template <class Nearest>
+  void certify(WallRow& row, const Walls<Dim>& walls, Nearest&& nearest);
+  /// The row's HeldCertificates (3D), from row.x0 and the nodes where they are now; face[e -
+  /// row.first]: entry e's closest point is in its face (then it holds no certificate).
+  void certify_held(const WallRow& row, const Walls<Dim>& walls, const std::uint8_t* face);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
 
@@ -502,6 +504,7 @@ class ContactSystem {
   std::vector<std::pair<std::uint32_t, NearPiece>> near_;      // particle-wall candidates
   std::vector<std::vector<std::pair<std::uint32_t, NearPiece>>> near_by_thread_;  // their parts, per thread
   std::vector<NearPiece> near_rows_;                           // the candidates row by row
+  std::vector<std::uint8_t> row_face_;                         // certify(): its row's face flags
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
   // The plane of each triangle piece in this force pass (Walls::face_planes(), by piece; 3D):
