@@ -459,23 +459,27 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
   }
   // The boxes kBlock at a time (a membrane's pieces lie in piece order around its rings), each
   // block's the union of its boxes widened by their skins and motions, and by a little more
-  // than the roundoff of the sums: a centre farther than its own reach from a block's is clear
+  // than the roundoff of the sums (of the coordinates and of the longest reach, rmax + half and
+  // the widest skin and motion): a centre farther than its own reach from a block's is clear
   // of every piece in it. (One box after another, a patch spent 0.35 ms of its 1.1 on the 3D
   // WSA preset's 1,600 triangles.)
   constexpr std::size_t kBlock = 16;
   std::vector<std::pair<V, V>> blocks((mesh.size() + kBlock - 1) / kBlock);
+  auto block_end = [&](std::size_t k) { return std::min(mesh.size(), (k + 1) * kBlock); };
   for (std::size_t k = 0; k < blocks.size(); ++k) {
     auto& [lo, hi] = blocks[k];
     for (int d = 0; d < Dim; ++d) lo[d] = inf, hi[d] = -inf;
-    for (std::size_t m = k * kBlock; m < std::min(mesh.size(), (k + 1) * kBlock); ++m) {
+    double widest = 0.0;
+    for (std::size_t m = k * kBlock; m < block_end(k); ++m) {
       const MeshBox& b = mesh[m];
+      widest = std::max(widest, b.skin + b.moved);
       for (int d = 0; d < Dim; ++d) {
         lo[d] = std::min(lo[d], b.lo[d] - (b.skin + b.moved));
         hi[d] = std::max(hi[d], b.hi[d] + (b.skin + b.moved));
       }
     }
     for (int d = 0; d < Dim; ++d) {
-      const double slack = 1e-9 * (std::abs(lo[d]) + std::abs(hi[d]));
+      const double slack = 1e-9 * (std::abs(lo[d]) + std::abs(hi[d]) + widest + rmax + half);
       lo[d] -= slack, hi[d] += slack;
     }
   }
@@ -499,7 +503,7 @@ void ContactSystem<Dim>::patch(const ParticleStore<Dim>& particles, const Walls<
       bool clear = false;
       for (int d = 0; d < Dim; ++d) clear = clear || x[d] < lo[d] - reach_[i] || x[d] > hi[d] + reach_[i];
       if (clear) continue;
-      for (std::size_t m = k * kBlock; m < std::min(mesh.size(), (k + 1) * kBlock); ++m) {
+      for (std::size_t m = k * kBlock; m < block_end(k); ++m) {
         const MeshBox& b = mesh[m];
         const double reach = reach_[i] + b.skin + b.moved;
         bool apart = false;
