@@ -214,6 +214,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
   const std::vector<FacePlane<3>>& faces = walls.face_planes();
   std::uint64_t inverted = 0;  // (summed here, not in the member: no store in the loop)
   for (std::size_t t = t_begin; t < t_end; ++t) {
+    // (The planes 24 on: the contact pass has read them since they were found, and most are
+    // no longer in cache; fetched as met, the loop waited on each, 3D WRA preset 7,000 cycles
+    // a step, 6,000 with this.)
+    if (t + 24 < t_end) __builtin_prefetch(&faces[tris_[t + 24]]);
     const FacePlane<3>& f = faces[tris_[t]];
     // Inverted: the outward normal points towards the axis (at node a; every point of the
     // plane has normal . x = offset, so the horizontal part is offset - n_z a_z).

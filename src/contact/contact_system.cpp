@@ -1882,6 +1882,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     V normal{};             // unit, from the centre towards the piece (mesh pieces)
     bool touching = false;
     bool pending = false;  // a triangle whose closest point is an edge or a vertex: found after the others
+    // A pending triangle's past_one_edge (-1: none) and that edge, and the face contacts
+    // applied before it (none of which holds the edge).
+    int past = -1;
+    Feature edge{};
+    std::uint32_t faces_before = 0;
     int owner = -1;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
     int shares = 1;   // pieces the owned contact is split among
   };
@@ -2138,7 +2143,9 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           // row holds: it would be dropped below whatever its closest point (held_by_a_face),
           // so it is cleared now, without a candidate (the membrane's usual case; the faces
           // after it in the row are asked once they are all known).
-          if (Feature edge; past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge) >= 0 && a_face_holds(edge, nullptr)) {
+          Feature edge;
+          const int past = past_one_edge({wa, wb, wc}, W.piece(p).nodes, edge);
+          if (past >= 0 && a_face_holds(edge, nullptr)) {
             clear(e);
             continue;
           }
@@ -2146,6 +2153,9 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           c.entry = e;
           c.cp.weights = {wa, wb, wc};  // (the closest point's, once found)
           c.pending = true;
+          c.past = past;
+          c.edge = edge;
+          c.faces_before = static_cast<std::uint32_t>(faces_now.size());
           continue;
         }
       }
@@ -2171,37 +2181,77 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       // contact would be dropped below whatever the point: its closest point is not needed
       // (the membrane's usual case: a particle on one face near its neighbour's edge). One that
       // is not held is closest to that edge: its closest point from that edge's tests only.
+      // (Only the faces applied after it and the face candidates can hold its edge.)
       for (Candidate& c : cand) {
         if (!c.pending) continue;
-        Feature edge;
-        const int past = past_one_edge(c.cp.weights, W.piece(wall_piece_[c.entry]).nodes, edge);
-        if (past >= 0 && a_face_holds(edge, &c)) continue;  // not touching: cleared below, as it would be dropped
-        closest(c, past);
+        if (c.past >= 0) {
+          bool held = false;
+          for (std::size_t k = c.faces_before; k < faces_now.size(); ++k)
+            held = held || piece_has_feature(faces_now[k], Dim, c.edge);
+          for (const Candidate& o : cand)
+            held = held || (&o != &c && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, c.edge));
+          if (held) continue;  // not touching: cleared below, as it would be dropped
+        }
+        closest(c, c.past);
       }
     }
     bool on_feature = false;  // some touching candidate's closest point is an edge or a vertex
     for (const Candidate& c : cand) on_feature = on_feature || (c.touching && c.cp.feature.kind != FeatureKind::Face);
     // (Both passes look only at touching edge and vertex candidates.)
     if (on_feature) {
-      for (Candidate& ca : cand) {
-        if (!ca.touching || ca.cp.feature.kind == FeatureKind::Face) continue;
-        if (a_face_holds(ca.cp.feature, &ca)) ca.owner = -2;
+      // The touching edge and vertex candidates side by side: each feature as its two nodes (an
+      // edge's sorted, a vertex's node twice) and its piece. A face holds a feature when it has
+      // both nodes; a face candidate is a holder too (rare: a triangle without a plane).
+      struct Touch {
+        NodeId n0, n1;
+        PieceId piece;
+        int at;
+        bool kept;
+      };
+      thread_local std::vector<Touch> touch;
+      touch.clear();
+      bool face_candidates = false;
+      for (std::size_t a = 0; a < cand.size(); ++a) {
+        const Candidate& c = cand[a];
+        if (!c.touching) continue;
+        if (c.cp.feature.kind == FeatureKind::Face) {
+          face_candidates = face_candidates || on_nodes(W.piece(wall_piece_[c.entry]).kind);
+          continue;
+        }
+        touch.push_back({c.cp.feature.nodes[0], c.cp.feature.nodes[1], wall_piece_[c.entry], static_cast<int>(a), true});
+      }
+      auto has_both = [](const std::array<NodeId, 3>& nodes, NodeId n0, NodeId n1) __attribute__((always_inline)) {
+        bool h0 = false, h1 = false;
+        for (int k = 0; k < Dim; ++k) {
+          h0 = h0 || nodes[static_cast<std::size_t>(k)] == n0;
+          h1 = h1 || nodes[static_cast<std::size_t>(k)] == n1;
+        }
+        return h0 && h1;
+      };
+      for (Touch& t : touch) {
+        bool held = false;
+        for (const std::array<NodeId, 3>& nodes : faces_now) held = held || has_both(nodes, t.n0, t.n1);
+        if (face_candidates && !held)
+          for (const Candidate& o : cand)
+            if (o.touching && o.cp.feature.kind == FeatureKind::Face) {
+              const Piece<Dim>& pc = W.piece(wall_piece_[o.entry]);
+              held = held || (on_nodes(pc.kind) && has_both(pc.nodes, t.n0, t.n1));
+            }
+        if (held) {
+          t.kept = false;
+          cand[static_cast<std::size_t>(t.at)].owner = -2;
+        }
       }
       // A shared feature's contact is owned by its lowest piece (whatever the row's order, so
       // that its history stays with one entry across rebuilds).
-      auto shares_with = [&](const Candidate& o, const Candidate& c) {
-        return &o != &c && o.touching && o.owner != -2 && o.cp.feature.kind != FeatureKind::Face &&
-               o.cp.feature == c.cp.feature;
-      };
-      for (std::size_t a = 0; a < cand.size(); ++a) {
-        Candidate& ca = cand[a];
-        if (!ca.touching || ca.owner != -1 || ca.cp.feature.kind == FeatureKind::Face) continue;
-        std::size_t low = a;
-        for (std::size_t o = 0; o < cand.size(); ++o)
-          if (shares_with(cand[o], ca) && wall_piece_[cand[o].entry] < wall_piece_[cand[low].entry]) low = o;
-        if (low == a) continue;
-        ca.owner = static_cast<int>(low);
-        ++cand[low].shares;
+      for (const Touch& t : touch) {
+        if (!t.kept) continue;
+        const Touch* low = &t;
+        for (const Touch& o : touch)
+          if (o.kept && o.n0 == t.n0 && o.n1 == t.n1 && o.piece < low->piece) low = &o;
+        if (low == &t) continue;
+        cand[static_cast<std::size_t>(t.at)].owner = low->at;
+        ++cand[static_cast<std::size_t>(low->at)].shares;
       }
     }
     for (std::size_t a = 0; a < cand.size(); ++a) {

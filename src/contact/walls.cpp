@@ -210,12 +210,16 @@ typename Walls<Dim>::V Walls<Dim>::point_velocity(PieceId p, const V& x) const {
 /// IEEE operations in every lane as for one (T = double), so a lane is bit-identical to it.
 template <int Dim>
 template <class T>
-void Walls<Dim>::face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out) const {
+void Walls<Dim>::face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out, bool run) const {
   if constexpr (Dim == 3) {
     using W = kernel::V<T, 3>;
     constexpr int L = simd::lanes<T>;
     auto node = [&](int k) {  // node k of every lane's triangle
       W v;
+      if (run) {  // node k of lane l is node k of lane 0 plus l: side by side in node_pos_
+        simd::load3(node_pos_[pieces_[p[0]].nodes[k]].c.data(), v.c);
+        return v;
+      }
       for (int d = 0; d < 3; ++d)
         v.c[d] = simd::make<T>([&](int l) { return node_pos_[pieces_[p[l]].nodes[k]][d]; });
       return v;
@@ -295,7 +299,7 @@ void Walls<Dim>::face_plane(PieceId p, FacePlane<Dim>& f) const {
     const Piece<Dim>& pc = pieces_[p];
     if (!pc.active || pc.kind != PieceKind::Triangle) return;
     FacePlane<Dim>* out = &f;
-    face_plane_lanes<double>(&p, &out);
+    face_plane_lanes<double>(&p, &out, false);
   }
 }
 
@@ -305,26 +309,49 @@ const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
   if constexpr (Dim == 3) {
     // The active triangles, simd::kWidth at a time (the rest one by one); other pieces invalid.
     // Which pieces those are changes only with the version.
+    constexpr int L = simd::kWidth;
     if (face_.size() != pieces_.size() || face_version_ != version_) {
+      // Runs first: L triangles in a row whose node k is that of the one before plus 1, for
+      // each k (a mesh's triangles along a ring), whose nodes are read as L consecutive nodes
+      // (a third of the time of gathering them node by node, 3D WRA mesh); then the others.
       face_.resize(pieces_.size());
       face_pieces_.clear();
+      std::vector<PieceId> others, run;
+      auto follows = [&](PieceId q, PieceId p) {
+        for (int k = 0; k < Dim; ++k)
+          if (pieces_[q].nodes[k] != pieces_[p].nodes[k] + 1) return false;
+        return true;
+      };
       for (PieceId p = 0; p < pieces_.size(); ++p) {
         const Piece<Dim>& pc = pieces_[p];
-        if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
-        else face_[p].invalidate();
+        if (!pc.active || pc.kind != PieceKind::Triangle) {
+          face_[p].invalidate();
+          continue;
+        }
+        if (!run.empty() && !follows(p, run.back())) {
+          others.insert(others.end(), run.begin(), run.end());
+          run.clear();
+        }
+        run.push_back(p);
+        if (run.size() == static_cast<std::size_t>(L)) {
+          face_pieces_.insert(face_pieces_.end(), run.begin(), run.end());
+          run.clear();
+        }
       }
+      others.insert(others.end(), run.begin(), run.end());
+      face_runs_ = L > 1 ? face_pieces_.size() : 0;
+      face_pieces_.insert(face_pieces_.end(), others.begin(), others.end());
       face_version_ = version_;
     }
-    constexpr int L = simd::kWidth;
     std::size_t k = 0;
     for (; k + L <= face_pieces_.size(); k += L) {
       FacePlane<Dim>* out[L];
       for (int l = 0; l < L; ++l) out[l] = &face_[face_pieces_[k + static_cast<std::size_t>(l)]];
-      face_plane_lanes<simd::wide>(&face_pieces_[k], out);
+      face_plane_lanes<simd::wide>(&face_pieces_[k], out, k < face_runs_);
     }
     for (; k < face_pieces_.size(); ++k) {
       FacePlane<Dim>* out = &face_[face_pieces_[k]];
-      face_plane_lanes<double>(&face_pieces_[k], &out);
+      face_plane_lanes<double>(&face_pieces_[k], &out, false);
     }
   } else {
     face_.assign(pieces_.size(), FacePlane<Dim>{});  // (no triangles in 2D: every plane invalid)

@@ -268,10 +268,11 @@ class Walls {
   // the pieces) they were found at.
   std::vector<FacePlane<Dim>> face_;
   std::vector<PieceId> face_pieces_;
+  std::size_t face_runs_ = 0;  // the first face_runs_ of face_pieces_: runs of simd::kWidth (face_planes())
   std::uint64_t face_version_ = ~std::uint64_t{0};
   std::uint64_t geometry_epoch_ = 0, face_epoch_ = ~std::uint64_t{0};
   template <class T>
-  void face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out) const;
+  void face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out, bool run) const;
 };
 
 extern template class Walls<2>;

@@ -81,6 +81,45 @@ template <class T>
   std::memcpy(p, &v, sizeof(T));
 }
 
+namespace detail {
+// load3's shuffles: lane l of component d is double 3 l + d of the three vectors (of L lanes)
+// side by side; the first takes those of the first two, the second the rest from the third.
+template <class Index, int L, int D, std::size_t... K>
+constexpr Index first_two(std::index_sequence<K...>) {
+  return Index{(3 * static_cast<int>(K) + D < 2 * L ? 3 * static_cast<int>(K) + D : static_cast<int>(K))...};
+}
+template <class Index, int L, int D, std::size_t... K>
+constexpr Index with_third(std::index_sequence<K...>) {
+  return Index{(3 * static_cast<int>(K) + D < 2 * L ? static_cast<int>(K) : 3 * static_cast<int>(K) + D - L)...};
+}
+}  // namespace detail
+
+/// lanes<T> consecutive 3-vectors from memory (x0 y0 z0 x1 y1 z1 ...), by component: lane l of
+/// out[d] is q[3 l + d]. Three loads and two shuffles a component (GCC), where building the
+/// lanes costs a load and an insert a double.
+template <class T>
+[[gnu::always_inline]] inline void load3(const double* q, T (&out)[3]) {
+  constexpr int L = lanes<T>;
+  if constexpr (L == 1) {
+    for (int d = 0; d < 3; ++d) out[d] = q[d];
+  } else {
+#if defined(__GNUC__) && !defined(__clang__)
+    typedef long long Index __attribute__((vector_size(sizeof(T))));
+    constexpr auto seq = std::make_index_sequence<static_cast<std::size_t>(L)>{};
+    const T v0 = load<T>(q), v1 = load<T>(q + L), v2 = load<T>(q + 2 * L);
+    out[0] = __builtin_shuffle(__builtin_shuffle(v0, v1, detail::first_two<Index, L, 0>(seq)), v2,
+                               detail::with_third<Index, L, 0>(seq));
+    out[1] = __builtin_shuffle(__builtin_shuffle(v0, v1, detail::first_two<Index, L, 1>(seq)), v2,
+                               detail::with_third<Index, L, 1>(seq));
+    out[2] = __builtin_shuffle(__builtin_shuffle(v0, v1, detail::first_two<Index, L, 2>(seq)), v2,
+                               detail::with_third<Index, L, 2>(seq));
+#else
+    for (int d = 0; d < 3; ++d)
+      for (int l = 0; l < L; ++l) out[d][l] = q[3 * l + d];
+#endif
+  }
+}
+
 /// Lane k of v (v itself for double).
 template <class T>
 [[gnu::always_inline]] inline double lane(const T& v, int k) {
