@@ -101,7 +101,9 @@ TEST(WallsMotion, EachPieceIsBoundByItsOwnNodesAndIsUnknownUntilRefreshed) {
 TEST(WallsMotion, TheTrianglesPlanesFollowEveryMoveOfTheirNodes) {
   // face_planes() is found once per position of the nodes and shared by the contact pass and
   // the servo: after advance(), a move by hand or a retired piece it must be found again, and
-  // every lane of it must be the plane of that triangle alone.
+  // every lane of it must be the plane of that triangle alone (the triangles on consecutive
+  // nodes are found simd::kWidth at a time as a run, their nodes read side by side, until a
+  // retirement breaks it).
   Walls<3> w;
   std::vector<NodeId> n;
   for (int k = 0; k < 12; ++k)
