@@ -395,12 +395,15 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       // radial normal and the offset limit's direction.
       const bool offset_limit = limit && spec_.node_offset > 0.0;
       T radial[3] = {zero, zero, zero};
+      const bool side = side_[i0];
       if (spec_.radial_nodes || offset_limit) {
         const T inv_r = simd::load<T>(node_inv_radius_.data() + i0);
+        T x[3];
+        if (side) simd::load3(walls.node_position(nodes_[i0]).c.data(), x);
         for (int c = 0; c < 2; ++c)
-          radial[c] = inv_r * simd::make<T>([&](int l) {
+          radial[c] = inv_r * (side ? x[c] : simd::make<T>([&](int l) {
             return walls.node_position(nodes_[i0 + static_cast<std::size_t>(l)])[c];
-          });
+          }));
         radial[2] = inv_r * zero;
       }
       T normal[3] = {zero, zero, zero};
@@ -430,9 +433,10 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       if (offset_limit) {  // limit_node_offset of an interior node, in lanes
         T r_mean = zero;
         for (int q = 0; q < n_nb; ++q)
-          r_mean += simd::make<T>([&](int l) {
-            return node_radius_[neighbours_[i0 + static_cast<std::size_t>(l)].node[static_cast<std::size_t>(q)]];
-          });
+          r_mean += side ? simd::load<T>(node_radius_.data() + neighbours_[i0].node[static_cast<std::size_t>(q)])
+                         : simd::make<T>([&](int l) {
+                             return node_radius_[neighbours_[i0 + static_cast<std::size_t>(l)].node[static_cast<std::size_t>(q)]];
+                           });
         r_mean *= simd::splat<T>(1.0 / n_nb);
         const T r = simd::load<T>(node_radius_.data() + i0);
         const T r_lo = r_mean - simd::splat<T>(spec_.node_offset), r_hi = r_mean + simd::splat<T>(spec_.node_offset);
@@ -451,9 +455,13 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         for (int c = 0; c < 3; ++c) v[c] = simd::select(changed, v[c] + e[c] * dv, v[c]);
         for (int l = 0; l < L; ++l) offset_limited_steps += simd::test(changed, l) ? 1 : 0;
       }
-      for (int l = 0; l < L; ++l)
-        walls.node_velocity(nodes_[i0 + static_cast<std::size_t>(l)]) =
-            Vec3{{simd::lane(v[0], l), simd::lane(v[1], l), simd::lane(v[2], l)}};
+      if (side) {
+        simd::store3(walls.node_velocity(nodes_[i0]).c.data(), v);
+      } else {
+        for (int l = 0; l < L; ++l)
+          walls.node_velocity(nodes_[i0 + static_cast<std::size_t>(l)]) =
+              Vec3{{simd::lane(v[0], l), simd::lane(v[1], l), simd::lane(v[2], l)}};
+      }
       return true;
     };
     for (int k = bottom_; k <= top_; ++k) {
@@ -573,6 +581,22 @@ void FlexibleMesh::find_neighbours() {
       for (int l = 0; l < L; ++l) in_run_[i + static_cast<std::size_t>(l)] = 1;
       j += L;
     }
+  // Lanes from node i whose nodes, and whose q-th neighbours, are each the one before plus 1
+  // (interior nodes along a ring): their positions, their neighbours' radii and their
+  // velocities read and written side by side, not gathered one by one.
+  side_.assign(nodes_.size(), 0);
+  for (std::size_t i = 0; L > 1 && i + L <= nodes_.size(); ++i) {
+    const NodeNeighbours& n0 = neighbours_[i];
+    bool side = true;
+    for (int l = 1; l < L && side; ++l) {
+      const std::size_t il = i + static_cast<std::size_t>(l);
+      const NodeNeighbours& nl = neighbours_[il];
+      side = nodes_[il] == nodes_[i] + static_cast<NodeId>(l) && nl.count == n0.count;
+      for (int q = 0; q < n0.count && side; ++q)
+        side = nl.node[static_cast<std::size_t>(q)] == n0.node[static_cast<std::size_t>(q)] + static_cast<std::uint32_t>(l);
+    }
+    side_[i] = side ? 1 : 0;
+  }
   rings_found_ = {bottom_, top_};
 }
 

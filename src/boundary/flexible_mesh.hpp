@@ -267,6 +267,9 @@ class FlexibleMesh final : public LateralBoundary<3> {
   };
   std::vector<NodeRun> runs_;
   std::vector<std::uint8_t> in_run_;
+  // side_[i]: the simd::kWidth nodes from local node i are side by side in the walls, and so
+  // is each of their neighbours (node[q] of node i + l is node[q] of node i plus l).
+  std::vector<std::uint8_t> side_;
   std::array<int, 2> rings_found_{-1, -1};
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;

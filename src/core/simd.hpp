@@ -92,6 +92,20 @@ template <class Index, int L, int D, std::size_t... K>
 constexpr Index with_third(std::index_sequence<K...>) {
   return Index{(3 * static_cast<int>(K) + D < 2 * L ? static_cast<int>(K) : 3 * static_cast<int>(K) + D - L)...};
 }
+// store3's: double k of vector m is double M L + k of the 3-vectors side by side, component
+// (M L + k) % 3 of lane (M L + k) / 3; the first takes components 0 and 1 (of x and y), the
+// second component 2 from z.
+template <class Index, int L, int M, std::size_t... K>
+constexpr Index from_xy(std::index_sequence<K...>) {
+  return Index{((M * L + static_cast<int>(K)) % 3 == 2 ? 0
+                                                        : (M * L + static_cast<int>(K)) / 3 +
+                                                              L * ((M * L + static_cast<int>(K)) % 3))...};
+}
+template <class Index, int L, int M, std::size_t... K>
+constexpr Index with_z(std::index_sequence<K...>) {
+  return Index{((M * L + static_cast<int>(K)) % 3 == 2 ? L + (M * L + static_cast<int>(K)) / 3
+                                                        : static_cast<int>(K))...};
+}
 }  // namespace detail
 
 /// lanes<T> consecutive 3-vectors from memory (x0 y0 z0 x1 y1 z1 ...), by component: lane l of
@@ -116,6 +130,29 @@ template <class T>
 #else
     for (int d = 0; d < 3; ++d)
       for (int l = 0; l < L; ++l) out[d][l] = q[3 * l + d];
+#endif
+  }
+}
+
+/// load3 the other way: lane l of v[d] to q[3 l + d].
+template <class T>
+[[gnu::always_inline]] inline void store3(double* q, const T (&v)[3]) {
+  constexpr int L = lanes<T>;
+  if constexpr (L == 1) {
+    for (int d = 0; d < 3; ++d) q[d] = v[d];
+  } else {
+#if defined(__GNUC__) && !defined(__clang__)
+    typedef long long Index __attribute__((vector_size(sizeof(T))));
+    constexpr auto seq = std::make_index_sequence<static_cast<std::size_t>(L)>{};
+    store<T>(q, __builtin_shuffle(__builtin_shuffle(v[0], v[1], detail::from_xy<Index, L, 0>(seq)), v[2],
+                                  detail::with_z<Index, L, 0>(seq)));
+    store<T>(q + L, __builtin_shuffle(__builtin_shuffle(v[0], v[1], detail::from_xy<Index, L, 1>(seq)), v[2],
+                                      detail::with_z<Index, L, 1>(seq)));
+    store<T>(q + 2 * L, __builtin_shuffle(__builtin_shuffle(v[0], v[1], detail::from_xy<Index, L, 2>(seq)), v[2],
+                                          detail::with_z<Index, L, 2>(seq)));
+#else
+    for (int d = 0; d < 3; ++d)
+      for (int l = 0; l < L; ++l) q[3 * l + d] = v[d][l];
 #endif
   }
 }
