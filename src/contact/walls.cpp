@@ -144,19 +144,44 @@ void Walls<Dim>::refresh_piece_motion() {
   }
   const std::vector<double>& disp = own_ref ? cert_disp_ : node_disp_;
   mesh_motion_ = largest(disp);
+  constexpr int L = simd::kWidth;
   if (motion_version_ != version_ || piece_motion_.size() != pieces_.size()) {
+    // Runs first: L pieces on nodes with ids each the one before plus 1, and node k of each
+    // that of the one before plus 1 (a mesh's triangles along a ring), their bounds found in
+    // lanes from consecutive displacements; then the others one by one.
     piece_motion_.resize(pieces_.size());
     motion_mesh_.clear();
     motion_rigid_.clear();
     for (auto& column : motion_nodes_) column.clear();
+    std::vector<PieceId> run, others;
+    auto follows = [&](PieceId q, PieceId p) {
+      if (q != p + 1) return false;
+      for (int k = 0; k < Dim; ++k)
+        if (pieces_[q].nodes[k] != pieces_[p].nodes[k] + 1) return false;
+      return true;
+    };
+    auto take = [&](PieceId p) {
+      motion_mesh_.push_back(p);
+      for (int k = 0; k < Dim; ++k) motion_nodes_[static_cast<std::size_t>(k)].push_back(pieces_[p].nodes[k]);
+    };
     for (PieceId p = 0; p < pieces_.size(); ++p) {
       if (!on_nodes(pieces_[p].kind)) {
         motion_rigid_.push_back(p);
         continue;
       }
-      motion_mesh_.push_back(p);
-      for (int k = 0; k < Dim; ++k) motion_nodes_[static_cast<std::size_t>(k)].push_back(pieces_[p].nodes[k]);
+      if (!run.empty() && !follows(p, run.back())) {
+        others.insert(others.end(), run.begin(), run.end());
+        run.clear();
+      }
+      run.push_back(p);
+      if (run.size() == static_cast<std::size_t>(L)) {
+        for (const PieceId q : run) take(q);
+        run.clear();
+      }
     }
+    others.insert(others.end(), run.begin(), run.end());
+    motion_runs_ = L > 1 ? motion_mesh_.size() : 0;
+    for (const PieceId q : others) take(q);
     motion_version_ = version_;
   }
   for (const PieceId p : motion_rigid_) piece_motion_[p] = max_motion_;
@@ -167,7 +192,16 @@ void Walls<Dim>::refresh_piece_motion() {
   const NodeId* const n2 = motion_nodes_[Dim - 1].data();  // (2D: node 1 again)
   const double* const d = disp.data();
   double* const out = piece_motion_.data();
-  for (std::size_t i = 0; i < n_mesh; ++i) out[mesh[i]] = std::max(std::max(d[n0[i]], d[n1[i]]), d[n2[i]]);
+  std::size_t i = 0;
+  if constexpr (L > 1) {
+    using T = simd::wide;
+    for (; i < motion_runs_; i += L) {
+      const T a = simd::load<T>(d + n0[i]), b = simd::load<T>(d + n1[i]), c = simd::load<T>(d + n2[i]);
+      const T ab = simd::select(a < b, b, a);                  // std::max(a, b)
+      simd::store(out + mesh[i], simd::select(ab < c, c, ab));  // std::max(that, c)
+    }
+  }
+  for (; i < n_mesh; ++i) out[mesh[i]] = std::max(std::max(d[n0[i]], d[n1[i]]), d[n2[i]]);
   piece_motion_fresh_ = true;
 }
 

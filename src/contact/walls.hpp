@@ -262,6 +262,7 @@ class Walls {
   // the i-th at motion_nodes_[k][i] (one loop over them, no branch on the kind), and the others.
   std::vector<PieceId> motion_mesh_, motion_rigid_;
   std::array<std::vector<NodeId>, Dim> motion_nodes_;
+  std::size_t motion_runs_ = 0;  // the first motion_runs_ of motion_mesh_: runs of simd::kWidth side by side
   std::uint64_t motion_version_ = ~std::uint64_t{0};
   // face_planes(): the planes, the active triangles they are found for (with the version
   // they were listed at), and the geometry's epoch (bumped by whatever moves a node or changes
