@@ -67,6 +67,9 @@ FlexibleMesh FlexibleMesh::build(Walls<3>& walls, const FlexibleMeshSpec& spec, 
     }
   }
 
+  m.nodes_side_by_side_ = true;
+  for (std::size_t i = 1; i < m.nodes_.size(); ++i)
+    m.nodes_side_by_side_ = m.nodes_side_by_side_ && m.nodes_[i] == m.nodes_[0] + static_cast<NodeId>(i);
   m.tris_.resize(n_tris);
   m.tri_nodes_.resize(n_tris);
   for (int k = 0; k < nl; ++k) {
@@ -165,8 +168,11 @@ template <class T>
 void FlexibleMesh::node_radius_lanes(const Walls<3>& walls, std::size_t i, bool inverses) {
   // Each lane horizontal_radius(x) and its inverse (0 on the axis), in their operations.
   constexpr int L = simd::lanes<T>;
+  const bool side = L > 1 && nodes_side_by_side_;  // (read as such)
+  T p[3];
+  if (side) simd::load3(walls.node_position(nodes_[i]).c.data(), p);
   const auto at = [&](int d) {
-    return simd::make<T>([&](int l) { return walls.node_position(nodes_[i + static_cast<std::size_t>(l)])[d]; });
+    return side ? p[d] : simd::make<T>([&](int l) { return walls.node_position(nodes_[i + static_cast<std::size_t>(l)])[d]; });
   };
   const T x = at(0), y = at(1);
   const T r = simd::sqrt(x * x + y * y);

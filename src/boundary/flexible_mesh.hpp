@@ -270,6 +270,7 @@ class FlexibleMesh final : public LateralBoundary<3> {
   // side_[i]: the simd::kWidth nodes from local node i are side by side in the walls, and so
   // is each of their neighbours (node[q] of node i + l is node[q] of node i plus l).
   std::vector<std::uint8_t> side_;
+  bool nodes_side_by_side_ = false;  // nodes_[i] is nodes_[0] + i (build() adds them so)
   std::array<int, 2> rings_found_{-1, -1};
   std::vector<Vec3> tri_n_;
   std::vector<double> tri_area_;
