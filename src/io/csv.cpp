@@ -70,8 +70,25 @@ void CsvTable::add_row(std::vector<std::string> cells) {
   if (cells.size() != columns_.size())
     throw std::invalid_argument(fmt::format("CSV row has {} cells, the table has {} columns ({})", cells.size(),
                                             columns_.size(), join(columns_)));
-  for (const auto& c : cells) check_cell(c);
-  rows_.push_back(std::move(cells));
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    check_cell(cells[i]);
+    if (i) body_ += ',';
+    body_ += cells[i];
+  }
+  body_ += '\n';
+  ++rows_;
+}
+
+void CsvTable::add_joined_row(std::string_view line) {
+  if (line.find_first_of("\"\r\n") != std::string_view::npos)
+    throw std::invalid_argument(fmt::format("CSV row '{}' contains '\"' or a line break", line));
+  const std::size_t cells = static_cast<std::size_t>(std::count(line.begin(), line.end(), ',')) + 1;
+  if (cells != columns_.size())
+    throw std::invalid_argument(fmt::format("CSV row has {} cells, the table has {} columns ({})", cells,
+                                            columns_.size(), join(columns_)));
+  body_ += line;
+  body_ += '\n';
+  ++rows_;
 }
 
 void CsvTable::add_row(std::span<const double> values) {
@@ -83,14 +100,7 @@ void CsvTable::add_row(std::span<const double> values) {
 
 std::string CsvTable::num(double v) { return fmt::format("{:.10g}", v); }
 
-std::string CsvTable::str() const {
-  std::string s = join(columns_) + '\n';
-  for (const auto& row : rows_) {
-    s += join(row);
-    s += '\n';
-  }
-  return s;
-}
+std::string CsvTable::str() const { return join(columns_) + '\n' + body_; }
 
 void CsvTable::write(const std::filesystem::path& path) const { write_file_atomic(path, str()); }
 

@@ -26,11 +26,16 @@ class CsvTable {
   void add_row(std::span<const double> values);
   void add_row(std::initializer_list<double> values) { add_row(std::span<const double>(values.begin(), values.size())); }
 
+  /// One row already joined: cells separated by ',' (as many as the columns), none with '"' or
+  /// a line break (std::invalid_argument). What a caller that formats its cells into one
+  /// buffer adds without a string per cell.
+  void add_joined_row(std::string_view line);
+
   /// A number as a cell: 10 significant digits ("{:.10g}"), enough for plots and fits.
   static std::string num(double v);
 
   const std::vector<std::string>& columns() const { return columns_; }
-  std::size_t rows() const { return rows_.size(); }
+  std::size_t rows() const { return rows_; }
   /// Header and rows, '\n' after every line.
   std::string str() const;
   /// Atomic (see write_file_atomic).
@@ -38,7 +43,10 @@ class CsvTable {
 
  private:
   std::vector<std::string> columns_;
-  std::vector<std::vector<std::string>> rows_;
+  // The rows as written, '\n' after each (kept joined: a write copies them, and a large table
+  // is not a string per cell).
+  std::string body_;
+  std::size_t rows_ = 0;
 };
 
 /// A CSV file as read: header, rows of (trimmed) cells, and where each row came from.

@@ -730,10 +730,15 @@ class Runner {
                      std::to_string(st.particle_contacts), std::to_string(st.wall_contacts),
                      std::to_string(beyond_wall_)});
     if (with_pieces) {
-      for (const auto& pc : lateral_->pieces(W, sim_.contacts(), sim_.particles()))
-        pieces_.add_row({std::to_string(sim_.step_index()), CsvTable::num(eps), std::to_string(pc.piece),
-                         CsvTable::num(pc.z_center), CsvTable::num(pc.pressure), std::to_string(pc.side),
-                         pc.in_contact ? "1" : "0"});
+      // (Each row formatted into one buffer: a WSA mesh has 1,200 pieces, a string per cell
+      // took 0.6 ms a record.)
+      fmt::memory_buffer line;
+      for (const auto& pc : lateral_->pieces(W, sim_.contacts(), sim_.particles())) {
+        line.clear();
+        fmt::format_to(std::back_inserter(line), "{},{:.10g},{},{:.10g},{:.10g},{},{}", sim_.step_index(), eps,
+                       pc.piece, pc.z_center, pc.pressure, pc.side, pc.in_contact ? 1 : 0);
+        pieces_.add_joined_row(std::string_view(line.data(), line.size()));
+      }
     }
     if (Clock::now() - last_flush_ > std::chrono::seconds(10)) flush();
     return r;

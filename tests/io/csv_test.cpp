@@ -55,6 +55,20 @@ TEST(Csv, RowsOfTheWrongLengthOrWithCommasAreRejected) {
   EXPECT_EQ(table.rows(), 0u);
 }
 
+TEST(Csv, AJoinedRowIsTheSameTextAsItsCellsAndIsCheckedAlike) {
+  CsvTable cells({"step", "p", "side"}), joined({"step", "p", "side"});
+  cells.add_row({"1000", CsvTable::num(1.0 / 3.0), "-1"});
+  joined.add_joined_row("1000,0.3333333333,-1");
+  EXPECT_EQ(joined.str(), cells.str());
+  EXPECT_EQ(joined.rows(), 1u);
+  EXPECT_THROW(joined.add_joined_row("1,2"), std::invalid_argument);        // a cell short
+  EXPECT_THROW(joined.add_joined_row("1,2,3,4"), std::invalid_argument);    // one too many
+  EXPECT_THROW(joined.add_joined_row("1,\"2\",3"), std::invalid_argument);  // a quote
+  EXPECT_THROW(joined.add_joined_row("1,2\n3,4"), std::invalid_argument);   // a line break
+  EXPECT_EQ(joined.rows(), 1u);
+  EXPECT_EQ(joined.str(), cells.str());
+}
+
 TEST(Csv, AMissingColumnErrorNamesTheColumnAndTheFile) {
   test::TempDir dir;
   write_file_atomic(dir / "t.csv", "x,y\n1,2\n");
