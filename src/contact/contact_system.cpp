@@ -2084,12 +2084,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     for (std::uint32_t e = b; e < e_end; ++e) {
       const PieceId p = wall_piece_[e];
       if constexpr (Dim == 3) {
-        // The plane and the piece 8 entries on (gathers the hardware cannot follow).
+        // The plane 8 entries on (gathers the hardware cannot follow; the pieces, 24 KB for a
+        // 1,200-triangle mesh, stay in cache: prefetched too, in-process A/B wall rows +2.1% WRA,
+        // +1.7% WSA).
         const PieceId pa = wall_piece_[std::min(e + 8, e_last)];
         const char* ahead = reinterpret_cast<const char*>(&face_[pa]);
         __builtin_prefetch(ahead);
         __builtin_prefetch(ahead + 64);
-        __builtin_prefetch(&W.piece(pa));
       }
       if (const double g = wall_gap_[e] - slack - (piece_moved ? piece_moved[p] : moved_most);
           g > 0.0 && g * g > moved2) {
