@@ -34,15 +34,15 @@ bool is_zero(const ContactHistory<Dim>& h) {
   return norm2(h.shear_force) == 0.0 && norm2(h.rolling_moment) == 0.0;
 }
 
+// An edge's nodes are sorted, a vertex's is its node twice: a piece holds either when it has
+// both (no branch on the kind).
 bool piece_has_feature(const std::array<NodeId, 3>& nodes, int count, const Feature& f) {
-  auto has = [&](NodeId n) {
-    for (int k = 0; k < count; ++k)
-      if (nodes[k] == n) return true;
-    return false;
-  };
-  if (f.kind == FeatureKind::Vertex) return has(f.nodes[0]);
-  if (f.kind == FeatureKind::Edge) return has(f.nodes[0]) && has(f.nodes[1]);
-  return false;
+  bool h0 = false, h1 = false;
+  for (int k = 0; k < count; ++k) {
+    h0 = h0 || nodes[static_cast<std::size_t>(k)] == f.nodes[0];
+    h1 = h1 || nodes[static_cast<std::size_t>(k)] == f.nodes[1];
+  }
+  return f.kind != FeatureKind::Face && h0 && h1;
 }
 
 }  // namespace
@@ -2056,11 +2056,13 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       return on_nodes(pc.kind) && piece_has_feature(pc.nodes, Dim, f);
     };
     // A touching face contact of the row (one applied already or a candidate) holds f.
-    auto a_face_holds = [&](const Feature& f, const Candidate* except) {
-      for (const std::array<NodeId, 3>& nodes : faces_now)
-        if (piece_has_feature(nodes, Dim, f)) return true;
-      for (const Candidate& o : cand)
-        if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
+    auto a_face_holds = [&](const Feature& f, const Candidate* except, std::size_t faces_from = 0,
+                            bool candidates = true) {
+      for (std::size_t k = faces_from; k < faces_now.size(); ++k)
+        if (piece_has_feature(faces_now[k], Dim, f)) return true;
+      if (candidates)
+        for (const Candidate& o : cand)
+          if (&o != except && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, f)) return true;
       return false;
     };
     // The edge of a triangle whose plane the centre projects past that edge's line only (one
@@ -2185,14 +2187,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       // (Only the faces applied after it and the face candidates can hold its edge.)
       for (Candidate& c : cand) {
         if (!c.pending) continue;
-        if (c.past >= 0) {
-          bool held = false;
-          for (std::size_t k = c.faces_before; k < faces_now.size(); ++k)
-            held = held || piece_has_feature(faces_now[k], Dim, c.edge);
-          for (const Candidate& o : cand)
-            held = held || (&o != &c && o.touching && o.cp.feature.kind == FeatureKind::Face && holds(o, c.edge));
-          if (held) continue;  // not touching: cleared below, as it would be dropped
-        }
+        if (c.past >= 0 && a_face_holds(c.edge, &c, c.faces_before)) continue;  // not touching: cleared below, as it would be dropped
         closest(c, c.past);
       }
     }
@@ -2200,11 +2195,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     for (const Candidate& c : cand) on_feature = on_feature || (c.touching && c.cp.feature.kind != FeatureKind::Face);
     // (Both passes look only at touching edge and vertex candidates.)
     if (on_feature) {
-      // The touching edge and vertex candidates side by side: each feature as its two nodes (an
-      // edge's sorted, a vertex's node twice) and its piece. A face holds a feature when it has
-      // both nodes; a face candidate is a holder too (rare: a triangle without a plane).
+      // The touching edge and vertex candidates side by side, each with its feature and its
+      // piece; a face candidate can hold one too (rare: a triangle without a plane).
       struct Touch {
-        NodeId n0, n1;
+        Feature feature;
         PieceId piece;
         int at;
         bool kept;
@@ -2219,26 +2213,10 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           face_candidates = face_candidates || on_nodes(W.piece(wall_piece_[c.entry]).kind);
           continue;
         }
-        touch.push_back({c.cp.feature.nodes[0], c.cp.feature.nodes[1], wall_piece_[c.entry], static_cast<int>(a), true});
+        touch.push_back({c.cp.feature, wall_piece_[c.entry], static_cast<int>(a), true});
       }
-      auto has_both = [](const std::array<NodeId, 3>& nodes, NodeId n0, NodeId n1) __attribute__((always_inline)) {
-        bool h0 = false, h1 = false;
-        for (int k = 0; k < Dim; ++k) {
-          h0 = h0 || nodes[static_cast<std::size_t>(k)] == n0;
-          h1 = h1 || nodes[static_cast<std::size_t>(k)] == n1;
-        }
-        return h0 && h1;
-      };
       for (Touch& t : touch) {
-        bool held = false;
-        for (const std::array<NodeId, 3>& nodes : faces_now) held = held || has_both(nodes, t.n0, t.n1);
-        if (face_candidates && !held)
-          for (const Candidate& o : cand)
-            if (o.touching && o.cp.feature.kind == FeatureKind::Face) {
-              const Piece<Dim>& pc = W.piece(wall_piece_[o.entry]);
-              held = held || (on_nodes(pc.kind) && has_both(pc.nodes, t.n0, t.n1));
-            }
-        if (held) {
+        if (a_face_holds(t.feature, nullptr, 0, face_candidates)) {
           t.kept = false;
           cand[static_cast<std::size_t>(t.at)].owner = -2;
         }
@@ -2249,7 +2227,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         if (!t.kept) continue;
         const Touch* low = &t;
         for (const Touch& o : touch)
-          if (o.kept && o.n0 == t.n0 && o.n1 == t.n1 && o.piece < low->piece) low = &o;
+          if (o.kept && o.feature == t.feature && o.piece < low->piece) low = &o;
         if (low == &t) continue;
         cand[static_cast<std::size_t>(t.at)].owner = low->at;
         ++cand[static_cast<std::size_t>(low->at)].shares;

@@ -146,42 +146,15 @@ void Walls<Dim>::refresh_piece_motion() {
   mesh_motion_ = largest(disp);
   constexpr int L = simd::kWidth;
   if (motion_version_ != version_ || piece_motion_.size() != pieces_.size()) {
-    // Runs first: L pieces on nodes with ids each the one before plus 1, and node k of each
-    // that of the one before plus 1 (a mesh's triangles along a ring), their bounds found in
-    // lanes from consecutive displacements; then the others one by one.
+    // Runs first (runs_first): their bounds found in lanes from consecutive displacements.
     piece_motion_.resize(pieces_.size());
     motion_mesh_.clear();
     motion_rigid_.clear();
     for (auto& column : motion_nodes_) column.clear();
-    std::vector<PieceId> run, others;
-    auto follows = [&](PieceId q, PieceId p) {
-      if (q != p + 1) return false;
-      for (int k = 0; k < Dim; ++k)
-        if (pieces_[q].nodes[k] != pieces_[p].nodes[k] + 1) return false;
-      return true;
-    };
-    auto take = [&](PieceId p) {
-      motion_mesh_.push_back(p);
+    for (PieceId p = 0; p < pieces_.size(); ++p) (on_nodes(pieces_[p].kind) ? motion_mesh_ : motion_rigid_).push_back(p);
+    motion_runs_ = runs_first(motion_mesh_);
+    for (const PieceId p : motion_mesh_)
       for (int k = 0; k < Dim; ++k) motion_nodes_[static_cast<std::size_t>(k)].push_back(pieces_[p].nodes[k]);
-    };
-    for (PieceId p = 0; p < pieces_.size(); ++p) {
-      if (!on_nodes(pieces_[p].kind)) {
-        motion_rigid_.push_back(p);
-        continue;
-      }
-      if (!run.empty() && !follows(p, run.back())) {
-        others.insert(others.end(), run.begin(), run.end());
-        run.clear();
-      }
-      run.push_back(p);
-      if (run.size() == static_cast<std::size_t>(L)) {
-        for (const PieceId q : run) take(q);
-        run.clear();
-      }
-    }
-    others.insert(others.end(), run.begin(), run.end());
-    motion_runs_ = L > 1 ? motion_mesh_.size() : 0;
-    for (const PieceId q : others) take(q);
     motion_version_ = version_;
   }
   for (const PieceId p : motion_rigid_) piece_motion_[p] = max_motion_;
@@ -338,6 +311,35 @@ void Walls<Dim>::face_plane(PieceId p, FacePlane<Dim>& f) const {
 }
 
 template <int Dim>
+std::size_t Walls<Dim>::runs_first(std::vector<PieceId>& pieces) const {
+  constexpr std::size_t L = simd::kWidth;
+  if (L == 1) return 0;
+  std::vector<PieceId> runs, others, run;
+  auto follows = [&](PieceId q, PieceId p) {
+    if (q != p + 1) return false;
+    for (int k = 0; k < Dim; ++k)
+      if (pieces_[q].nodes[k] != pieces_[p].nodes[k] + 1) return false;
+    return true;
+  };
+  for (const PieceId p : pieces) {
+    if (!run.empty() && !follows(p, run.back())) {
+      others.insert(others.end(), run.begin(), run.end());
+      run.clear();
+    }
+    run.push_back(p);
+    if (run.size() == L) {
+      runs.insert(runs.end(), run.begin(), run.end());
+      run.clear();
+    }
+  }
+  others.insert(others.end(), run.begin(), run.end());
+  const std::size_t n_runs = runs.size();
+  runs.insert(runs.end(), others.begin(), others.end());
+  pieces = std::move(runs);
+  return n_runs;
+}
+
+template <int Dim>
 const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
   if (face_epoch_ == geometry_epoch_ && face_.size() == pieces_.size()) return face_;
   if constexpr (Dim == 3) {
@@ -345,36 +347,16 @@ const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
     // Which pieces those are changes only with the version.
     constexpr int L = simd::kWidth;
     if (face_.size() != pieces_.size() || face_version_ != version_) {
-      // Runs first: L triangles in a row whose node k is that of the one before plus 1, for
-      // each k (a mesh's triangles along a ring), whose nodes are read as L consecutive nodes
-      // (a third of the time of gathering them node by node, 3D WRA mesh); then the others.
+      // Runs first (runs_first): their nodes read as L consecutive nodes (a standalone loop of
+      // the 3D WRA mesh's planes in cache -16%; in a run, where the planes' stores bound it, -2%).
       face_.resize(pieces_.size());
       face_pieces_.clear();
-      std::vector<PieceId> others, run;
-      auto follows = [&](PieceId q, PieceId p) {
-        for (int k = 0; k < Dim; ++k)
-          if (pieces_[q].nodes[k] != pieces_[p].nodes[k] + 1) return false;
-        return true;
-      };
       for (PieceId p = 0; p < pieces_.size(); ++p) {
         const Piece<Dim>& pc = pieces_[p];
-        if (!pc.active || pc.kind != PieceKind::Triangle) {
-          face_[p].invalidate();
-          continue;
-        }
-        if (!run.empty() && !follows(p, run.back())) {
-          others.insert(others.end(), run.begin(), run.end());
-          run.clear();
-        }
-        run.push_back(p);
-        if (run.size() == static_cast<std::size_t>(L)) {
-          face_pieces_.insert(face_pieces_.end(), run.begin(), run.end());
-          run.clear();
-        }
+        if (pc.active && pc.kind == PieceKind::Triangle) face_pieces_.push_back(p);
+        else face_[p].invalidate();
       }
-      others.insert(others.end(), run.begin(), run.end());
-      face_runs_ = L > 1 ? face_pieces_.size() : 0;
-      face_pieces_.insert(face_pieces_.end(), others.begin(), others.end());
+      face_runs_ = runs_first(face_pieces_);
       face_version_ = version_;
     }
     std::size_t k = 0;

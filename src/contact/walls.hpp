@@ -274,6 +274,10 @@ class Walls {
   std::uint64_t geometry_epoch_ = 0, face_epoch_ = ~std::uint64_t{0};
   template <class T>
   void face_plane_lanes(const PieceId* p, FacePlane<Dim>* const* out, bool run) const;
+  /// Reorders `pieces` (on nodes, in id order) runs first: simd::kWidth in a row whose ids, and
+  /// each one's node k, are the one before plus 1 (a mesh's triangles along a ring), so that
+  /// their nodes can be read side by side; returns how many lead (0 with one lane).
+  std::size_t runs_first(std::vector<PieceId>& pieces) const;
 };
 
 extern template class Walls<2>;
