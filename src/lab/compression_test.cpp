@@ -454,9 +454,20 @@ class Runner {
   /// continues bit for bit. Lists are rebuilt every few hundred steps in shear; a checkpoint
   /// still waiting after kCheckpointWait steps is written anyway with a forced rebuild.
   RunEnd shear() {
-    const auto start = Clock::now();
-    const double pairs_before = sim_.contacts().stats().pair_seconds;
-    const double walls_before = sim_.contacts().stats().wall_row_seconds;
+    auto start = Clock::now();
+    double pairs_before = sim_.contacts().stats().pair_seconds;
+    double walls_before = sim_.contacts().stats().wall_row_seconds;
+    // The shear's clocks so far, into the totals (before a checkpoint, which saves them: a
+    // resumed run adds its own time to the time up to its checkpoint).
+    auto add_times = [&] {
+      const auto now = Clock::now();
+      shear_seconds_ += std::chrono::duration<double>(now - start).count();
+      shear_pair_seconds_ += sim_.contacts().stats().pair_seconds - pairs_before;
+      shear_wall_row_seconds_ += sim_.contacts().stats().wall_row_seconds - walls_before;
+      start = now;
+      pairs_before = sim_.contacts().stats().pair_seconds;
+      walls_before = sim_.contacts().stats().wall_row_seconds;
+    };
     const std::uint64_t first = sim_.step_index();
     constexpr std::uint64_t kCheckpointWait = 20000;
     std::uint64_t due_since = 0;
@@ -490,6 +501,7 @@ class Runner {
       if (due_since == 0) due_since = k;
       const bool rebuild_due = sim_.contacts().needs_full_rebuild(sim_.particles(), sim_.walls());
       if (!rebuild_due && k - due_since < kCheckpointWait) continue;
+      add_times();
       checkpoint();
       if (!rebuild_due) sim_.contacts().request_rebuild();  // as the resumed run will
       due_since = 0;
@@ -513,9 +525,7 @@ class Runner {
     const auto& W = sim_.walls();
     table2_end_ = piece_stats(lateral_->pieces(W, sim_.contacts(), sim_.particles()));
     summary_.shear_steps = sim_.step_index() - shear_first_step_;
-    shear_seconds_ += std::chrono::duration<double>(Clock::now() - start).count();
-    shear_pair_seconds_ += sim_.contacts().stats().pair_seconds - pairs_before;
-    shear_wall_row_seconds_ += sim_.contacts().stats().wall_row_seconds - walls_before;
+    add_times();
     const std::uint64_t timed = sim_.step_index() - first;
     const double per_10k = timed ? 1e4 / static_cast<double>(summary_.shear_steps) : 0.0;
     summary_.seconds_per_10k_steps = shear_seconds_ * per_10k;

@@ -108,6 +108,29 @@ TEST_F(KillAndResume, ARunKilledMidShearResumesBitIdenticalToAnUninterruptedOne)
   EXPECT_FALSE(fs::exists(d / "checkpoint.prev.bin"));
 }
 
+TEST_F(KillAndResume, AResumedRunTimesTheWholeShearNotOnlyWhatItRanItself) {
+  // Stopped with a checkpoint after about 80% of the shear, then resumed: the summary's times
+  // per 10k steps are those of the whole shear (the stopped run's part in the checkpoint). They
+  // were the resumed part's time alone over all the shear's steps (here 6% of the figure).
+  const auto whole = read_flat_json(dir("whole") / "summary.json");
+  const double steps = std::stod(whole.at("steps")), shear = std::stod(whole.at("shear_steps"));
+  const auto stop = static_cast<long long>(steps - 0.2 * shear);
+  const fs::path d = dir("stopped");
+  ASSERT_EQ(flexdem(short_run(d, {"--set", "run.stop_after_steps=" + std::to_string(stop)}), dir("stopped.out")), 0)
+      << slurp(dir("stopped.out"));
+  ASSERT_FALSE(fs::exists(d / "summary.json")) << "the run did not stop";
+  ASSERT_EQ(flexdem({"resume", d.string(), "-q", "--no-plot"}, dir("stopped.resume.out")), 0)
+      << slurp(dir("stopped.resume.out"));
+  EXPECT_EQ(results(d), results(dir("whole")));
+  const auto resumed = read_flat_json(d / "summary.json");
+  auto pair_seconds = [](const auto& j) {
+    return std::stod(j.at("pair_seconds_per_10k_steps")) * std::stod(j.at("shear_steps")) / 1e4;
+  };
+  // The same pairs evaluated in both: the same time but for the machine's noise (not 3x).
+  EXPECT_GT(pair_seconds(resumed), pair_seconds(whole) / 3.0);
+  EXPECT_LT(pair_seconds(resumed), pair_seconds(whole) * 3.0);
+}
+
 TEST_F(KillAndResume, ATruncatedLatestCheckpointFallsBackToThePreviousOne) {
   const fs::path d = dir("torn");
   ASSERT_EQ(start_and_signal(d, SIGKILL, dir("torn.out")), 128 + SIGKILL);
