@@ -1,18 +1,22 @@
 #!/usr/bin/python3
 """Cost per particle-step and peak memory per particle from 10k to 1M particles (3D dense, periodic).
 
-    bench/scaling/run.py [--build build/bench] [--threads 1] [--steps 300] [--max 1000000]
+    bench/scaling/run.py [--build build/bench] [--threads 1] [--steps 300] [--max 1000000] [--reps 1]
 
 Sizes: a 10,000-sphere packing, then the 27,600-sphere peer packing (bench/peers) repeated
 1, 2x2x2, 3x3x3 and 3x3x4 times (27.6k, 221k, 745k, 994k) in a periodic box: the same local
 structure at every size, so that only the memory traffic changes. Each size in its own process
 (`peer_bench scale`), so that its peak resident memory (ru_maxrss) is its own. Packings are built
-on first use into BUILD/peers (about a minute). Results: bench/results/scaling-<stamp>.csv.
+on first use into BUILD/peers (about a minute). With --reps R the sizes run R times in turn
+(10k, 27.6k, ..., 994k, 10k, ...), so that a slow spell of the machine falls on every size, and
+the ratios are between the medians of each size. Results: bench/results/scaling-<stamp>.csv (a row
+per run, with its rep).
 """
 import argparse
 import csv
 import datetime
 import os
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +38,7 @@ def main():
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--max", type=int, default=1000000, help="largest size to run")
+    ap.add_argument("--reps", type=int, default=1, help="rounds over all sizes (ratios of the medians)")
     ap.add_argument("--results", default=str(ROOT / "bench" / "results"))
     args = ap.parse_args()
     exe = (Path(args.build) / "bench" / "peer_bench").resolve()
@@ -49,32 +54,35 @@ def main():
     results = Path(args.results)
     results.mkdir(parents=True, exist_ok=True)
     out = results / f"scaling-{datetime.datetime.now().strftime('%Y%m%d-%H%M%S')}.csv"
-    rows = []
+    sizes = [(d, tiles, n) for d, tiles, n in sizes if n <= args.max]
+    costs = {n: [] for _, _, n in sizes}  # ns per particle-step per CPU second, each rep
     with open(out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["particles", "threads", "steps", "rate", "ns_per_particle_step", "peak_bytes_per_particle",
-                    "rebuilds", "cpu_share", "load1"])
-        for d, tiles, n in sizes:
-            if n > args.max:
-                continue
-            o = run([exe, "scale", "--dim", 3, "--dir", d, "--tiles", tiles, "--steps", args.steps,
-                     "--warmup", args.warmup, "--threads", args.threads], env)
-            kv = dict(item.split("=", 1) for item in o.split() if "=" in item)
-            load = os.getloadavg()[0]
-            rows.append(kv)
-            w.writerow([kv["particles"], args.threads, args.steps, kv["rate"], kv["ns_per_particle_step"],
-                        kv["peak_bytes_per_particle"], kv["rebuilds"], kv["cpu_share"], f"{load:.2f}"])
-            f.flush()
-            print(f"  {int(kv['particles']):>8} particles: {float(kv['ns_per_particle_step']):7.1f} ns/particle-step "
-                  f"(per CPU second {float(kv['ns_per_particle_step']) * float(kv['cpu_share']):6.1f}), "
-                  f"peak {float(kv['peak_bytes_per_particle']):6.0f} B/particle, {kv['rebuilds']} rebuilds, "
-                  f"load {load:.2f}", flush=True)
-    if rows:
-        base = float(rows[0]["ns_per_particle_step"]) * float(rows[0]["cpu_share"])
-        print("\ncost per particle-step per CPU second relative to the smallest size:")
-        for kv in rows:
-            c = float(kv["ns_per_particle_step"]) * float(kv["cpu_share"])
-            print(f"  {int(kv['particles']):>8}: x {c / base:.2f}")
+                    "rebuilds", "cpu_share", "load1", "rep"])
+        for rep in range(args.reps):
+            for d, tiles, n in sizes:
+                o = run([exe, "scale", "--dim", 3, "--dir", d, "--tiles", tiles, "--steps", args.steps,
+                         "--warmup", args.warmup, "--threads", args.threads], env)
+                kv = dict(item.split("=", 1) for item in o.split() if "=" in item)
+                load = os.getloadavg()[0]
+                ns, share = float(kv["ns_per_particle_step"]), float(kv["cpu_share"])
+                costs[n].append(ns * share)
+                w.writerow([kv["particles"], args.threads, args.steps, kv["rate"], kv["ns_per_particle_step"],
+                            kv["peak_bytes_per_particle"], kv["rebuilds"], kv["cpu_share"], f"{load:.2f}", rep])
+                f.flush()
+                print(f"  {int(kv['particles']):>8} particles: {ns:7.1f} ns/particle-step "
+                      f"(per CPU second {ns * share:6.1f}), peak {float(kv['peak_bytes_per_particle']):6.0f} B/particle, "
+                      f"{kv['rebuilds']} rebuilds, load {load:.2f}" + (f", rep {rep}" if args.reps > 1 else ""),
+                      flush=True)
+    if sizes:
+        base = statistics.median(costs[sizes[0][2]])
+        print("\ncost per particle-step per CPU second relative to the smallest size"
+              + (f" (medians of {args.reps} reps)" if args.reps > 1 else "") + ":")
+        for _, _, n in sizes:
+            c = costs[n]
+            spread = f"   (reps x {min(c) / base:.2f} .. x {max(c) / base:.2f})" if len(c) > 1 else ""
+            print(f"  {n:>8}: {statistics.median(c):6.1f} ns  x {statistics.median(c) / base:.2f}{spread}")
     print(f"\nresults: {out}")
 
 
