@@ -17,7 +17,7 @@
 
 namespace flexdem {
 
-inline constexpr std::uint32_t kCheckpointFormat = 7;
+inline constexpr std::uint32_t kCheckpointFormat = 8;
 
 std::filesystem::path latest_checkpoint(const std::filesystem::path& run_dir);    // checkpoint.bin
 std::filesystem::path previous_checkpoint(const std::filesystem::path& run_dir);  // checkpoint.prev.bin

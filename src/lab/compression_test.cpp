@@ -579,6 +579,12 @@ class Runner {
     a.pod(consolidated_), a.pod(summary_), a.pod(table2_start_);
     a.pod(sigma3_sum_), a.pod(sigma3_rows_), a.pod(next_snapshot_), a.pod(snapshots_), a.pod(shear_first_step_);
     a.pod(shear_seconds_), a.pod(shear_pair_seconds_), a.pod(shear_wall_row_seconds_);
+    // The run's wall clock so far: a resumed run's clock (series.csv's wall_seconds, the
+    // summary's) goes on from it, not from zero.
+    double elapsed = std::chrono::duration<double>(Clock::now() - t_start_).count();
+    a.pod(elapsed);
+    if (a.loading())
+      t_start_ = Clock::now() - std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(elapsed));
     a.pod(servo_bad_), a.pod(peaks_), a.pod(peak_bound_);
     a.str(peaks_stage_);
     a.str(log_);

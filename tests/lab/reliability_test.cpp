@@ -129,6 +129,11 @@ TEST_F(KillAndResume, AResumedRunTimesTheWholeShearNotOnlyWhatItRanItself) {
   // The same pairs evaluated in both: the same time but for the machine's noise (not 3x).
   EXPECT_GT(pair_seconds(resumed), pair_seconds(whole) / 3.0);
   EXPECT_LT(pair_seconds(resumed), pair_seconds(whole) * 3.0);
+  // The run's clock goes on from the checkpoint's (it started again from zero).
+  const CsvData series = read_csv(d / "series.csv");
+  const std::size_t clock = series.column("wall_seconds");
+  for (std::size_t k = 1; k < series.rows.size(); ++k)
+    ASSERT_GE(std::stod(series.rows[k][clock]), std::stod(series.rows[k - 1][clock])) << "row " << k;
 }
 
 TEST_F(KillAndResume, ATruncatedLatestCheckpointFallsBackToThePreviousOne) {
