@@ -3,6 +3,7 @@
 
     bench/boundary-overhead/run.py [--flexdem build/release/flexdem] [--dims 2,3] [--strain 0.004]
                                    [--reps 2] [--specimen-2d CSV] [--specimen-3d CSV] [--preset paper|small]
+                                   [--window A:B --work DIR]
 
 Each case is a `flexdem run` of the preset (configs/biaxial-<preset>.toml, configs/triaxial-<preset>.toml)
 from the same consolidated specimen (`specimen.file`; without one, a first rigid run makes it),
@@ -17,12 +18,22 @@ boundary costs, free of the machine's drift between runs (on this VM runs of one
 up to 40%, in two clusters of speed). Of it, the particle-wall contacts are shown apart
 (`wall_row_seconds_per_10k_steps`, in the same units): where a mesh's extra cost goes.
 Results: bench/results/boundary-overhead-<stamp>.csv. No VTK, no plots, no checkpoints.
+
+--window A:B times only the shear from axial strain A to B (late in the shear, where a membrane
+has deformed: 0.08:0.09 is about 15,000 steps of the 3D preset, half a minute a case): each case
+is first sheared to A once and stopped there with a checkpoint (run.stop_after_steps; the
+checkpoint waits for the next list rebuild, so the window starts a little past A; kept in
+--work: a later call with the same --work and A starts from it), then every rep resumes a copy of
+that folder to B. The window's measures are the resumed run's own profile (log.txt): its step
+time (the stages' sum), its pair and particle-wall seconds, over its steps.
 """
 import argparse
 import csv
 import datetime
 import json
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -52,6 +63,49 @@ def flexdem_run(exe, config, out, settings, threads):
     return json.loads((out / "summary.json").read_text())
 
 
+def flexdem_resume(exe, folder, strain, threads):
+    """Resumes a stopped run's folder to `strain`: its own profile (the window's), as a summary."""
+    cmd = [str(exe), "resume", str(folder), "-q", "--no-plot", "--set", f"test.target_strain={strain}"]
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    log = (folder / "log.txt").read_text()
+    at = re.search(r"resumed at step (\d+) \(axial strain ([0-9.e-]+)\)", log)
+    first = int(at.group(1))
+    stages = [float(v) for v in re.findall(r"^profile: \w+ +([0-9.]+) s$", log, re.M)]
+    pairs, walls = (float(v) for v in re.search(r"particle pairs ([0-9.]+) s, particle-wall ([0-9.]+) s", log).groups())
+    s = json.loads((folder / "summary.json").read_text())
+    steps = s["steps"] - first
+    if steps <= 0:
+        sys.exit(f"{folder}: its checkpoint is at axial strain {at.group(2)}, not below {strain}: widen the window")
+    per_10k = 1e4 / steps
+    return dict(s, seconds_per_10k_steps=sum(stages) * per_10k, pair_seconds_per_10k_steps=pairs * per_10k,
+                wall_row_seconds_per_10k_steps=walls * per_10k, shear_steps=steps)
+
+
+def stopped_at(exe, config, work, name, settings, strain, threads):
+    """The folder of the case stopped with a checkpoint just past `strain` (made once in `work`)."""
+    folder = work / f"stopped-{name}-{strain}"
+    if (folder / "checkpoint.bin").exists():
+        return folder
+    if folder.exists():
+        shutil.rmtree(folder)
+    if (work / f"probe-{name}").exists():
+        shutil.rmtree(work / f"probe-{name}")
+    probe = flexdem_run(exe, config, work / f"probe-{name}", dict(settings, **{"test.target_strain": 1e-5}), threads)
+    before = probe["steps"] - probe["shear_steps"]  # consolidation and re-equilibration
+    stop = before + int(strain / (probe["strain_rate"] * probe["dt"])) + 1
+    cmd = [str(exe), "run", str(config), "-o", str(folder), "-q", "--no-plot"]
+    for k, v in dict(settings, **{"test.target_strain": 0.5, "run.stop_after_steps": stop}).items():
+        cmd += ["--set", f"{k}={json.dumps(v) if isinstance(v, (str, bool)) else v}"]
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if p.returncode != 0 or not (folder / "checkpoint.bin").exists():
+        sys.exit(f"failed to stop at strain {strain}: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    return folder
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--flexdem", default=str(ROOT / "build" / "release" / "flexdem"))
@@ -65,7 +119,11 @@ def main():
     ap.add_argument("--specimen-3d", default="")
     ap.add_argument("--results", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--work", default="", help="run folders (default: a temporary folder)")
+    ap.add_argument("--window", default="", help="A:B, the shear from axial strain A to B only (see above)")
     args = ap.parse_args()
+    window = tuple(float(v) for v in args.window.split(":")) if args.window else None
+    if window and not args.work:
+        sys.exit("--window needs --work (the stopped runs are kept there)")
     exe = Path(args.flexdem).resolve()
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="boundary-overhead-"))
     results = Path(args.results)
@@ -80,6 +138,8 @@ def main():
         for dim in [int(d) for d in args.dims.split(",")]:
             config = ROOT / "configs" / f"{'biaxial' if dim == 2 else 'triaxial'}-{args.preset}.toml"
             specimen = Path(getattr(args, f"specimen_{dim}d")) if getattr(args, f"specimen_{dim}d") else None
+            if specimen is None and (work / f"{dim}d-prepare" / "specimen.csv").exists():
+                specimen = work / f"{dim}d-prepare" / "specimen.csv"  # (an earlier call's, same --work)
             if specimen is None:
                 print(f"{dim}D: preparing the specimen (a rigid run of {config.name}) ...", flush=True)
                 flexdem_run(exe, config, work / f"{dim}d-prepare", dict(common, **{"test.boundary": "rigid"}),
@@ -87,9 +147,17 @@ def main():
                 specimen = work / f"{dim}d-prepare" / "specimen.csv"
             for rep in range(args.reps):
                 for name, settings in cases(dim):
-                    out = work / f"{dim}d-{name.replace(' ', '_').replace('=', '')}-{rep}"
-                    s = flexdem_run(exe, config, out, dict(common, **settings, **{"specimen.file": str(specimen)}),
-                                    args.threads)
+                    tag = f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
+                    out = work / f"{tag}-{rep}"
+                    case = dict(common, **settings, **{"specimen.file": str(specimen)})
+                    if window:
+                        stopped = stopped_at(exe, config, work, tag, case, window[0], args.threads)
+                        if out.exists():
+                            shutil.rmtree(out)
+                        shutil.copytree(stopped, out)
+                        s = flexdem_resume(exe, out, window[1], args.threads)
+                    else:
+                        s = flexdem_run(exe, config, out, case, args.threads)
                     load = os.getloadavg()[0]
                     step, pairs = s["seconds_per_10k_steps"], s["pair_seconds_per_10k_steps"]
                     walls = s["wall_row_seconds_per_10k_steps"]
