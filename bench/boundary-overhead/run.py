@@ -51,25 +51,26 @@ def cases(dim):
             ("wsa N_l=20", {"test.boundary": "wsa", "test.layers": 20})]
 
 
-def flexdem_run(exe, config, out, settings, threads):
-    cmd = [str(exe), "run", str(config), "-o", str(out), "-q", "--no-plot"]
+def flexdem(exe, args, settings, threads, why="failed"):
+    """`flexdem ARGS -q --no-plot --set k=v ...` (exits on an error)."""
+    cmd = [str(exe)] + [str(a) for a in args] + ["-q", "--no-plot"]
     for k, v in settings.items():  # TOML values: strings quoted, booleans lower case
         text = json.dumps(v) if isinstance(v, (str, bool)) else str(v)
         cmd += ["--set", f"{k}={text}"]
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
     p = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if p.returncode != 0:
-        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+        sys.exit(f"{why}: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+
+
+def flexdem_run(exe, config, out, settings, threads):
+    flexdem(exe, ["run", config, "-o", out], settings, threads)
     return json.loads((out / "summary.json").read_text())
 
 
 def flexdem_resume(exe, folder, strain, threads):
     """Resumes a stopped run's folder to `strain`: its own profile (the window's), as a summary."""
-    cmd = [str(exe), "resume", str(folder), "-q", "--no-plot", "--set", f"test.target_strain={strain}"]
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
-    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    if p.returncode != 0:
-        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    flexdem(exe, ["resume", folder], {"test.target_strain": strain}, threads)
     log = (folder / "log.txt").read_text()
     at = re.search(r"resumed at step (\d+) \(axial strain ([0-9.e-]+)\)", log)
     first = int(at.group(1))
@@ -96,13 +97,10 @@ def stopped_at(exe, config, work, name, settings, strain, threads):
     probe = flexdem_run(exe, config, work / f"probe-{name}", dict(settings, **{"test.target_strain": 1e-5}), threads)
     before = probe["steps"] - probe["shear_steps"]  # consolidation and re-equilibration
     stop = before + int(strain / (probe["strain_rate"] * probe["dt"])) + 1
-    cmd = [str(exe), "run", str(config), "-o", str(folder), "-q", "--no-plot"]
-    for k, v in dict(settings, **{"test.target_strain": 0.5, "run.stop_after_steps": stop}).items():
-        cmd += ["--set", f"{k}={json.dumps(v) if isinstance(v, (str, bool)) else v}"]
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OMP_WAIT_POLICY="passive")
-    p = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    if p.returncode != 0 or not (folder / "checkpoint.bin").exists():
-        sys.exit(f"failed to stop at strain {strain}: {' '.join(cmd)}\n{p.stderr[-3000:]}")
+    flexdem(exe, ["run", config, "-o", folder], dict(settings, **{"test.target_strain": 0.5, "run.stop_after_steps": stop}),
+            threads, why=f"failed to stop at strain {strain}")
+    if not (folder / "checkpoint.bin").exists():
+        sys.exit(f"{folder}: stopped without a checkpoint")
     return folder
 
 
