@@ -30,30 +30,30 @@ void make_parent(const fs::path& path) {
   if (ec) throw write_error(path, fmt::format("cannot create folder '{}': {}", path.parent_path().string(), ec.message()));
 }
 
-void write_stream(const fs::path& tmp, std::string_view content) {
+void write_stream(const fs::path& tmp, std::span<const std::string_view> parts) {
   std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
   if (!out) throw write_error(tmp, std::strerror(errno));
-  out.write(content.data(), static_cast<std::streamsize>(content.size()));
+  for (std::string_view part : parts) out.write(part.data(), static_cast<std::streamsize>(part.size()));
   out.flush();
   out.close();
   if (out.fail()) throw write_error(tmp, std::strerror(errno));
 }
 
-}  // namespace
-
-void write_file_synced(const fs::path& path, std::string_view content) {
+void write_synced(const fs::path& path, std::span<const std::string_view> parts) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) throw write_error(path, std::strerror(errno));
-  std::size_t done = 0;
-  while (done < content.size()) {
-    const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      const std::string why = std::strerror(errno);
-      ::close(fd);
-      throw write_error(path, why);
+  for (std::string_view content : parts) {
+    std::size_t done = 0;
+    while (done < content.size()) {
+      const ssize_t n = ::write(fd, content.data() + done, content.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const std::string why = std::strerror(errno);
+        ::close(fd);
+        throw write_error(path, why);
+      }
+      done += static_cast<std::size_t>(n);
     }
-    done += static_cast<std::size_t>(n);
   }
   if (::fsync(fd) != 0) {
     const std::string why = std::strerror(errno);
@@ -61,6 +61,12 @@ void write_file_synced(const fs::path& path, std::string_view content) {
     throw write_error(path, "fsync: " + why);
   }
   if (::close(fd) != 0) throw write_error(path, std::strerror(errno));
+}
+
+}  // namespace
+
+void write_file_synced(const fs::path& path, std::string_view content) {
+  write_synced(path, std::span<const std::string_view>(&content, 1));
 }
 
 void sync_folder(const fs::path& folder) {
@@ -74,14 +80,18 @@ void sync_folder(const fs::path& folder) {
 }
 
 void write_file_atomic(const fs::path& path, std::string_view content, Durability durability) {
+  write_file_atomic(path, std::span<const std::string_view>(&content, 1), durability);
+}
+
+void write_file_atomic(const fs::path& path, std::span<const std::string_view> parts, Durability durability) {
   make_parent(path);
   // Same folder as the target: rename is atomic only within one file system.
   fs::path tmp = path;
   tmp += ".tmp";
   std::error_code ec;
   try {
-    if (durability == Durability::Fsync) write_file_synced(tmp, content);
-    else write_stream(tmp, content);
+    if (durability == Durability::Fsync) write_synced(tmp, parts);
+    else write_stream(tmp, parts);
   } catch (...) {
     fs::remove(tmp, ec);
     throw;

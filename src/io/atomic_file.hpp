@@ -7,6 +7,7 @@
 // intact. By default not durable against power loss (no fsync): snapshots are cheap to redo;
 // checkpoints ask for Durability::Fsync (the data, then the folder entry, reach the disk).
 #include <filesystem>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -17,6 +18,10 @@ enum class Durability { Rename, Fsync };
 /// Replaces `path` with `content` in one step; creates missing parent folders.
 /// Throws std::runtime_error naming the path when anything fails.
 void write_file_atomic(const std::filesystem::path& path, std::string_view content,
+                       Durability durability = Durability::Rename);
+/// The same with the content in parts, written one after the other (a large table's header and
+/// body without joining them into one more copy first).
+void write_file_atomic(const std::filesystem::path& path, std::span<const std::string_view> parts,
                        Durability durability = Durability::Rename);
 
 /// Writes `content` to `path` (created or truncated) and fsyncs it: not atomic by itself, the

@@ -102,7 +102,11 @@ std::string CsvTable::num(double v) { return fmt::format("{:.10g}", v); }
 
 std::string CsvTable::str() const { return join(columns_) + '\n' + body_; }
 
-void CsvTable::write(const std::filesystem::path& path) const { write_file_atomic(path, str()); }
+void CsvTable::write(const std::filesystem::path& path) const {
+  const std::string header = join(columns_) + '\n';
+  const std::string_view parts[] = {header, body_};  // (the body not copied into one string first)
+  write_file_atomic(path, parts);
+}
 
 bool CsvData::has_column(std::string_view name) const {
   return std::find(header.begin(), header.end(), name) != header.end();

@@ -756,7 +756,7 @@ class Runner {
         pieces_.add_joined_row(std::string_view(line.data(), line.size()));
       }
     }
-    if (Clock::now() - last_flush_ > std::chrono::seconds(10)) flush();
+    if (Clock::now() - last_flush_ > flush_every_) flush();
     return r;
   }
 
@@ -871,11 +871,17 @@ class Runner {
     if (progress_) progress_("log:" + line, 0.0, sim_.step_index(), 0.0);
   }
 
+  /// The tables and the log on disk, whole (each file replaced in one step). While running, every
+  /// 10 s, or less often once rewriting them takes more than 0.2% of that: a WSA mesh's pieces.csv
+  /// grows by 1,200 rows a record, to 15 MB over the paper's shear (measured at 10 MB: 19 ms a
+  /// flush, against 2 ms for the rigid boundary's), and a longer run's tables grow without bound.
   void flush() {
+    const auto t0 = Clock::now();
     series_.write(dir_ / "series.csv");
     pieces_.write(dir_ / "pieces.csv");
     write_file_atomic(dir_ / "log.txt", log_);
     last_flush_ = Clock::now();
+    flush_every_ = std::max<Clock::duration>(std::chrono::seconds(10), 500 * (last_flush_ - t0));
   }
 
   void finish() {
@@ -1021,6 +1027,7 @@ class Runner {
   PvdCollection pvd_particles_, pvd_walls_;
   int snapshots_ = 0;
   Clock::time_point t_start_, last_flush_, last_checkpoint_;
+  Clock::duration flush_every_ = std::chrono::seconds(10);  // (flush())
 };
 
 }  // namespace

@@ -24,6 +24,21 @@ TEST(AtomicFile, WriteReplacesTheContentAndLeavesNoTmpFile) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator{}), 1);
 }
 
+TEST(AtomicFile, PartsAreWrittenOneAfterTheOtherAsOneFile) {
+  test::TempDir dir;
+  const fs::path file = dir / "table.csv";
+  write_file_atomic(file, "an older, longer version of the table\n");
+  const std::string body(100000, 'x');
+  const std::string_view parts[] = {"x,y\n", "", body, "\nend\n"};
+  write_file_atomic(file, parts);
+  EXPECT_EQ(read_file(file), "x,y\n" + body + "\nend\n");
+  const std::string_view synced[] = {"a", "b"};
+  write_file_atomic(dir / "synced.txt", synced, Durability::Fsync);
+  EXPECT_EQ(read_file(dir / "synced.txt"), "ab");
+  EXPECT_FALSE(fs::exists(dir / "table.csv.tmp"));
+  EXPECT_FALSE(fs::exists(dir / "synced.txt.tmp"));
+}
+
 TEST(AtomicFile, WriteCreatesMissingParentFolders) {
   test::TempDir dir;
   const fs::path file = dir / "a/b/c.txt";
