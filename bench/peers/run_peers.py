@@ -58,6 +58,7 @@ boundary p p p
 newton off
 comm_modify vel yes
 read_data {data}
+{replicate}
 neighbor 0.2 bin
 neigh_modify delay 0 every 1 check yes
 # Kn, Kt [N/m] (force/distance: LAMMPS's Hookean gran styles take them as spring constants),
@@ -78,6 +79,7 @@ newton off
 communicate single vel yes
 units si
 read_data {data}
+{replicate}
 neighbor 0.2 bin
 neigh_modify delay 0
 # hooke/stiffness: kn, kt are the spring constants [N/m]; no damping
@@ -122,25 +124,30 @@ def run(cmd, env, cwd):
     return p.stdout
 
 
-def run_peer(code, dim, threads, args, cache, env):
+def run_peer(code, dim, threads, args, cache, env, tiles=None):
+    """The peer's timed run on the packing in `cache` (args: steps, warmup); tiles "a,b,c": the packing
+    repeated that many times along x, y, z first (LAMMPS's replicate: bench/scaling)."""
     data = cache / f"packing{dim}d.data"
     template = LAMMPS_IN if code == "lammps" else LIGGGHTS_IN
     script = cache / f"in.{code}{dim}d"
     tail = RUN.format(temp="NULL" if code == "lammps" else "thermo_temp", steps=args.steps, warmup=args.warmup)
-    script.write_text(template.format(dim=dim, data=data, run=tail,
+    replicate = f"replicate {tiles.replace(',', ' ')}" if tiles and tiles != "1,1,1" else ""
+    script.write_text(template.format(dim=dim, data=data, run=tail, replicate=replicate,
                                       disc=" disc" if dim == 2 else "",
                                       enforce2d="fix 2d all enforce2d" if dim == 2 else ""))
     exe = "lmp" if code == "lammps" else "liggghts"
     out = run([*mpi(threads), exe, "-in", str(script), "-log", "none", "-echo", "none"], env, cache)
-    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps", out)
+    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms", out)
     pv = re.findall(r"PEER_PV ([0-9.eE+-]+)", out)
     if not loops or not pv:
         sys.exit(f"could not read {code}'s output:\n{out[-3000:]}")
-    seconds, _, steps = loops[-1]
-    natoms = int(re.findall(r"(\d+) atoms", out)[0])
+    seconds, _, steps, natoms = loops[-1]
+    natoms = int(natoms)  # (after a replicate: the timed run's, not the data file's)
     cpu = re.findall(r"([0-9.]+)% CPU use with", out)  # LAMMPS only: per task, of the timed loop
+    builds = re.findall(r"Neighbor list builds = (\d+)", out)
     return {"rate": natoms * int(steps) / float(seconds), "seconds": float(seconds), "mean_stress": float(pv[-1]),
-            "coordination": "", "cpu_share": float(cpu[-1]) / 100 if cpu else None}
+            "coordination": "", "cpu_share": float(cpu[-1]) / 100 if cpu else None, "particles": natoms,
+            "rebuilds": int(builds[-1]) if builds else None}
 
 
 def run_flexdem(dim, threads, args, cache, env):
