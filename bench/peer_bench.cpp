@@ -13,7 +13,9 @@
 //       the packing repeated A x B x C times in a periodic box of A x B x C sides (the same
 //       local structure at every size: what changes is only the memory traffic), timed like
 //       `run`; also ns per particle-step and the peak resident memory per particle
-//       (getrusage ru_maxrss of the whole process, packing loading included)
+//       (getrusage ru_maxrss of the whole process, packing loading included) and the share of
+//       the resident memory in transparent huge pages at the end (/proc/self/smaps_rollup:
+//       AnonHugePages / Rss; 0 where the kernel has none to give)
 //
 // The work is the peers' (see bench/README.md, *Peers*): radii uniform in [rmin, 2 rmin],
 // rmin 2/3 m, density 2650, linear springs kn 1.2e8, kt 1e8 N/m with tangential history and
@@ -53,6 +55,21 @@ struct Options {
   int threads = 1;
   std::array<int, 3> tiles{1, 1, 1};
 };
+
+/// AnonHugePages / Rss of this process (/proc/self/smaps_rollup), 0 where not known.
+double huge_page_share() {
+  std::ifstream in("/proc/self/smaps_rollup");
+  double rss = 0.0, huge = 0.0;
+  for (std::string line; std::getline(in, line);) {  // "Rss:   1234 kB" (the first line: the range)
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    const std::string key = line.substr(0, colon);
+    const double kb = std::atof(line.c_str() + colon + 1);
+    if (key == "Rss") rss = kb;
+    if (key == "AnonHugePages") huge = kb;
+  }
+  return rss > 0.0 ? huge / rss : 0.0;
+}
 
 double cpu_seconds() {
   timespec t{};
@@ -195,14 +212,16 @@ int run(const Options& o) {
   }
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
+  const double huge_share = huge_page_share();
   const double peak_bytes = 1024.0 * static_cast<double>(usage.ru_maxrss);
   const double n = static_cast<double>(rows.size());
   fmt::print("rate={:.6g} seconds={:.6g} cpu_share={:.4f} mean_stress={:.9g} coordination={:.4f} rebuilds={} "
              "particles={} steps={} ns_per_particle_step={:.4g} peak_bytes_per_particle={:.1f} "
-             "pair_seconds_thread0={:.4g} rebuild_seconds={:.4g} shared_chunks_per_step={:.2f}{}\n",
+             "pair_seconds_thread0={:.4g} rebuild_seconds={:.4g} shared_chunks_per_step={:.2f} huge_page_share={:.3f}{}\n",
              n * static_cast<double>(o.steps) / sec, sec, cpu / (sec * o.threads), trace / (Dim * volume),
              2.0 * static_cast<double>(sim.contacts().stats().particle_contacts) / n, rebuilds, rows.size(), o.steps,
-             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n, pair_sec, rebuild_sec, shared_per_step, stages);
+             1e9 * sec / (n * static_cast<double>(o.steps)), peak_bytes / n, pair_sec, rebuild_sec, shared_per_step, huge_share,
+             stages);
   return 0;
 }
 

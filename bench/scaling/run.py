@@ -68,7 +68,7 @@ def main():
     with open(out, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["particles", "threads", "steps", "rate", "ns_per_particle_step", "peak_bytes_per_particle",
-                    "rebuilds", "cpu_share", "load1", "rep", "code"])
+                    "rebuilds", "cpu_share", "load1", "rep", "code", "huge_page_share"])
         for rep in range(args.reps):
             for d, tiles, n in sizes:
                 o = run([exe, "scale", "--dim", 3, "--dir", d, "--tiles", tiles, "--steps", args.steps,
@@ -79,11 +79,11 @@ def main():
                 costs[n].append(ns * share)
                 w.writerow([kv["particles"], args.threads, args.steps, kv["rate"], kv["ns_per_particle_step"],
                             kv["peak_bytes_per_particle"], kv["rebuilds"], kv["cpu_share"], f"{load:.2f}", rep,
-                            "flexdem"])
+                            "flexdem", kv.get("huge_page_share", "")])
                 f.flush()
                 print(f"  {int(kv['particles']):>8} particles: {ns:7.1f} ns/particle-step "
                       f"(per CPU second {ns * share:6.1f}), peak {float(kv['peak_bytes_per_particle']):6.0f} B/particle, "
-                      f"{kv['rebuilds']} rebuilds, load {load:.2f}" + (f", rep {rep}" if args.reps > 1 else ""),
+                      f"{kv['rebuilds']} rebuilds, {100 * float(kv.get('huge_page_share', 0)):.0f}% in huge pages, load {load:.2f}" + (f", rep {rep}" if args.reps > 1 else ""),
                       flush=True)
                 if args.lammps:
                     penv = dict(env, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMP_NUM_THREADS="1")
@@ -94,7 +94,7 @@ def main():
                     peer_costs[n].append(pns * pshare)
                     w.writerow([r["particles"], args.threads, args.steps, f"{r['rate']:.6g}", f"{pns:.4g}", "",
                                 r["rebuilds"] if r["rebuilds"] is not None else "", f"{pshare:.4f}", f"{load:.2f}", rep,
-                                "lammps"])
+                                "lammps", ""])
                     f.flush()
                     print(f"  {r['particles']:>8} particles: {pns:7.1f} ns/particle-step LAMMPS "
                           f"(per CPU second {pns * pshare:6.1f}), flexdem x {pns / ns:.2f} as fast, load {load:.2f}",

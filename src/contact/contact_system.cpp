@@ -707,8 +707,8 @@ namespace {
 
 /// Room for n elements and a quarter more: a list that grows a little at each rebuild is
 /// not reallocated (and its fresh pages faulted in) every time.
-template <class T>
-void reserve_for(std::vector<T>& v, std::size_t n) {
+template <class T, class A>
+void reserve_for(std::vector<T, A>& v, std::size_t n) {
   if (v.capacity() < n) v.reserve(n + n / 4);
 }
 

@@ -381,17 +381,19 @@ class ContactSystem {
   int threads_ = 0;
 
   // Particle pairs, CSR by the slot of the owner (the lower slot of the two), rows by partner id.
-  std::vector<std::uint32_t> pair_start_;
-  std::vector<std::uint32_t> pair_j_;
+  // On AlignedVector, as the particles' fields: in huge pages at a million particles (the TLB's
+  // misses on the lists' 4 KiB pages were a third of the growth of bench/scaling's cost).
+  AlignedVector<std::uint32_t> pair_start_;
+  AlignedVector<std::uint32_t> pair_j_;
   // The history of each pair in two arrays: a pass of a law without rolling resistance reads
   // and writes only the shear forces (half the history's bytes).
-  std::vector<V> pair_shear_;
-  std::vector<R> pair_roll_;
-  std::vector<double> pair_fn_;             // normal force of the last pass, 0: not touching
+  AlignedVector<V> pair_shear_;
+  AlignedVector<R> pair_roll_;
+  AlignedVector<double> pair_fn_;             // normal force of the last pass, 0: not touching
                                             // (non-zero wherever the history is)
-  std::vector<ParticleId> pair_jid_;        // partner identities, for the history transfer
-  std::vector<std::uint32_t> pair_i_;       // owner slot of each pair (the pass runs flat)
-  std::vector<std::uint8_t> pair_img_;      // periodic only: image code of the partner (CellGrid)
+  AlignedVector<ParticleId> pair_jid_;        // partner identities, for the history transfer
+  AlignedVector<std::uint32_t> pair_i_;       // owner slot of each pair (the pass runs flat)
+  AlignedVector<std::uint8_t> pair_img_;      // periodic only: image code of the partner (CellGrid)
   PeriodicBox<Dim> periodic_;
   std::array<V, kImageCodes<Dim>> image_shift_{};  // [m] per image code
 
@@ -471,13 +473,16 @@ class ContactSystem {
   // The lists before the last rebuild (rebuild() builds the next ones in their buffers), and the
   // scratch of the broad phase: kept to keep their capacity.
   struct Lists {
-    std::vector<std::uint32_t> pair_start, wall_start;
-    std::vector<ParticleId> pair_jid, row_id;
+    AlignedVector<std::uint32_t> pair_start;
+    std::vector<std::uint32_t> wall_start;
+    AlignedVector<ParticleId> pair_jid;
+    std::vector<ParticleId> row_id;
     std::vector<PieceId> wall_piece;
-    std::vector<V> pair_shear;
-    std::vector<R> pair_roll;
+    AlignedVector<V> pair_shear;
+    AlignedVector<R> pair_roll;
     std::vector<ContactHistory<Dim>> wall_hist;
-    std::vector<double> pair_fn, wall_fn;
+    AlignedVector<double> pair_fn;
+    std::vector<double> wall_fn;
     std::vector<V> wall_point;
     ExtraIndex extra_index;  // the patches' (see extra_begin_)
     std::vector<WallRow> patched_rows;

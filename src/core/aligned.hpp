@@ -1,6 +1,7 @@
 #pragma once
-// Storage for the arrays the hot loops stream through (the particles' fields), placed so that
-// their layout does not depend on what the heap held before.
+// Storage for the arrays the hot loops stream through (the particles' fields, the contact
+// system's pair lists), placed so that their layout does not depend on what the heap held
+// before, and in huge pages where they are large.
 //
 // A std::vector's buffer lands wherever malloc puts it: after glibc's allocator has freed a
 // large block it raises its mmap threshold, and the next arrays of that size come from the
@@ -14,10 +15,23 @@
 // Large blocks (64 KiB and more) start on a page plus an offset that steps by seven cache
 // lines from one block to the next (no two fields at the same offset, nor in the same cache
 // set); smaller ones on a cache line.
+//
+// Blocks of 4 MiB and more ask the kernel for transparent huge pages (madvise MADV_HUGEPAGE:
+// Debian's THP mode is "madvise", without the call every array is in 4 KiB pages). A million
+// particles hold some 500 MB of fields and pair lists, 120,000 small pages, far more than a
+// TLB holds. With 2 MiB pages for the particles' fields and the pair lists, the 994k case of
+// bench/scaling ran 74 -> 67-69 ns a particle-step in one hour of interleaved runs on the
+// project's machine, and no faster than without them in the next (bench/README.md,
+// thirty-second session); the 10k case is below the size. The blocks stay on a 4 KiB page plus
+// their offset: the huge pages are the 2 MiB-aligned stretches inside each block.
 #include <cstddef>
 #include <limits>
 #include <new>
 #include <vector>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace flexdem {
 
@@ -29,11 +43,16 @@ inline std::size_t& large_blocks() {
   static thread_local std::size_t k = 0;
   return k;
 }
+inline constexpr std::size_t kHugeBlock = std::size_t{4} << 20;  // from here on: huge pages asked for
 inline void* allocate_aligned(std::size_t bytes, bool large) {
   if (!large) return ::operator new(bytes, std::align_val_t(64));
   const std::size_t offset = 64 + 448 * (large_blocks()++ % 8);
   if (bytes > static_cast<std::size_t>(std::numeric_limits<std::ptrdiff_t>::max()) - 4096) throw std::bad_alloc();
   char* base = static_cast<char*>(::operator new(bytes + offset, std::align_val_t(4096)));
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  // Advice only: a kernel without THP, or with none free, leaves ordinary pages.
+  if (bytes >= kHugeBlock) (void)madvise(base, (bytes + offset) & ~std::size_t{4095}, MADV_HUGEPAGE);
+#endif
   char* p = base + offset;
   reinterpret_cast<void**>(p)[-1] = base;
   return p;

@@ -2,7 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <set>
+#include <sstream>
+#include <string>
 
 #include "core/aligned.hpp"
 #include "core/vec.hpp"
@@ -50,6 +54,33 @@ TEST(AlignedVector, TheParticlesFieldsAreOnIt) {
   for (const void* field : {static_cast<const void*>(p.position.data()), static_cast<const void*>(p.velocity.data()),
                             static_cast<const void*>(p.force.data()), static_cast<const void*>(p.mass.data())})
     EXPECT_EQ(reinterpret_cast<std::uintptr_t>(field) % 64, 0u);
+}
+
+/// The VmFlags of the mapping of this process that holds `p` (/proc/self/smaps), "" if none.
+std::string mapping_flags(const void* p) {
+  std::ifstream smaps("/proc/self/smaps");
+  const auto at = reinterpret_cast<std::uintptr_t>(p);
+  bool inside = false;
+  for (std::string line; std::getline(smaps, line);) {
+    std::uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    std::istringstream head(line);
+    if (head >> std::hex >> lo >> dash >> hi && dash == '-') {
+      inside = lo <= at && at < hi;
+      continue;
+    }
+    if (inside && line.rfind("VmFlags:", 0) == 0) return line;
+  }
+  return "";
+}
+
+TEST(AlignedVector, LargeBlocksAskForHugePages) {
+  if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage/enabled"))
+    GTEST_SKIP() << "no transparent huge pages in this kernel";
+  AlignedVector<Vec3> big(1u << 20);  // 24 MiB: the pages of a million particles' positions
+  const std::string flags = mapping_flags(big.data() + big.size() / 2);
+  ASSERT_FALSE(flags.empty());
+  EXPECT_NE(flags.find(" hg"), std::string::npos) << flags;  // MADV_HUGEPAGE on its mapping
 }
 
 }  // namespace
