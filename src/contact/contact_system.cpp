@@ -1882,6 +1882,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     V normal{};             // unit, from the centre towards the piece (mesh pieces)
     bool touching = false;
     bool pending = false;  // a triangle whose closest point is an edge or a vertex: found after the others
+    bool side_pending = false;  // touching at an edge or a vertex: which side of the mesh, not yet known
     // A pending triangle's past_one_edge (-1: none) and that edge, and the face contacts
     // applied before it (none of which holds the edge).
     int past = -1;
@@ -2013,8 +2014,44 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     const std::size_t contacts_before = s.contacts;
     cand.clear();
     faces_now.clear();
+    // A touching candidate whose centre is outside the mesh: pushed back in.
+    auto past_the_mesh = [&](Candidate& c) __attribute__((always_inline)) {
+      c.normal = -c.normal;
+      c.distance = -c.distance;
+    };
+    // The outward direction of the mesh at a closest point of triangle p, whose sign against
+    // the centre's offset from the point tells outside from inside: at the face its plane's
+    // normal; at an edge or a vertex its pseudonormal, the normals of the triangles that hold
+    // it summed (at a vertex weighted by their angles there: Baerentzen and Aanaes 2005). The
+    // plane of the one triangle does not tell: past a ridge the membrane makes where a wider
+    // ring meets a narrower one, a centre inside is outside the plane of the sloping
+    // triangle below the ridge (3D WRA shear at 13%: such a particle's edge contact flipped
+    // between overlaps of 0.2 and 1.8 radii from step to step, which kept it rattling at 2-17 m/s).
+    auto outward_at = [&](const ClosestPoint<Dim>& cp, PieceId p) __attribute__((always_inline)) {
+      if constexpr (Dim == 3) {
+        if (cp.feature.kind == FeatureKind::Face) return face_[p].normal;
+        const NodeId a = cp.feature.nodes[0], b = cp.feature.nodes[1];
+        V n{};
+        for (const PieceId t : W.triangles_at(a)) {
+          const FacePlane& f = face_[t];
+          if (!f.valid()) continue;
+          const auto& tn = W.piece(t).nodes;
+          if (cp.feature.kind == FeatureKind::Edge) {
+            if (tn[0] == b || tn[1] == b || tn[2] == b) n += f.normal;
+            continue;
+          }
+          const int k = tn[0] == a ? 0 : tn[1] == a ? 1 : 2;
+          const V u = W.node_position(tn[static_cast<std::size_t>((k + 1) % 3)]) - W.node_position(a);
+          const V v = W.node_position(tn[static_cast<std::size_t>((k + 2) % 3)]) - W.node_position(a);
+          n += std::atan2(norm(cross(u, v)), dot(u, v)) * f.normal;
+        }
+        return n;
+      } else {
+        return V{};
+      }
+    };
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
-    // whether it touches (one-sided for triangles).
+    // whether it touches (one-sided for triangles: outside the mesh, see outward_at).
     // `past`: the node whose weight alone is below zero (past_one_edge), -1 if not known.
     // Inlined: called from two places it was a call, with a vzeroupper before it and a third
     // of its samples at the return (3D WSA preset: wall rows -0.0015 to -0.003 pair times).
@@ -2029,21 +2066,22 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         c.cp = closest_on_segment<2>(x, W.node_position(pc.nodes[0]), W.node_position(pc.nodes[1]), pc.nodes[0],
                                      pc.nodes[1]);
       const double dist = std::sqrt(c.cp.distance2);
-      bool outside = false;  // the centre is outside a triangle's plane (3D)
-      if constexpr (Dim == 3) outside = face_[p].valid() && dot(c.cp.point - x, face_[p].normal) < 0.0;
       c.distance = dist;
       c.touching = dist < r && dist > 1e-12 * r;
       if (c.touching) c.normal = (c.cp.point - x) / dist;
       if constexpr (Dim == 3) {
         // Triangles are one-sided (anticlockwise seen from outside, the particles inside): a
-        // centre pushed past the face, up to one radius, is still pushed back in, so that a
+        // centre pushed past the mesh, up to one radius, is still pushed back in, so that a
         // soft membrane under a strong force chain holds its particle instead of passing it.
+        // The side of a closest point on the face is the plane's; of one on an edge or a
+        // vertex, found once the contact is kept (outward_at, at its force: most are dropped,
+        // held by a face).
         const FacePlane& f = face_[p];
-        if (outside) {
-          c.normal = dist > 1e-12 * r ? (x - c.cp.point) / dist : f.normal;
-          c.distance = -dist;
-          c.touching = c.distance > -r;
-        } else if (f.valid() && !c.touching && dist <= 1e-12 * r) {  // on the face
+        if (!f.valid()) return;
+        if (c.touching) {
+          if (c.cp.feature.kind != FeatureKind::Face) c.side_pending = true;
+          else if (dot(x - c.cp.point, f.normal) > 0.0) past_the_mesh(c);
+        } else if (dist <= 1e-12 * r) {  // on the face
           c.normal = f.normal;
           c.touching = true;
         }
@@ -2251,6 +2289,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         nrm = cylinder_distance(W.cylinder_of(p), x).outward;
         vwall = W.cylinder_of(p).radial_velocity * nrm;
       } else {
+        if constexpr (Dim == 3)
+          if (c.side_pending && dot(x - c.cp.point, outward_at(c.cp, p)) > 0.0) past_the_mesh(c);
         nrm = c.normal;
         vwall = mesh_velocity(pc, c.cp.weights);
       }

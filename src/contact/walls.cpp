@@ -358,6 +358,15 @@ const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
       }
       face_runs_ = runs_first(face_pieces_);
       face_version_ = version_;
+      node_tri_start_.assign(node_pos_.size() + 1, 0);
+      for (PieceId p : face_pieces_)
+        for (NodeId n : pieces_[p].nodes) ++node_tri_start_[n + 1];
+      for (std::size_t n = 0; n < node_pos_.size(); ++n) node_tri_start_[n + 1] += node_tri_start_[n];
+      node_tri_.resize(node_tri_start_.back());
+      std::vector<std::uint32_t> fill(node_tri_start_.begin(), node_tri_start_.end() - 1);
+      for (PieceId p = 0; p < pieces_.size(); ++p)  // (in id order in every node's list)
+        if (pieces_[p].active && pieces_[p].kind == PieceKind::Triangle)
+          for (NodeId n : pieces_[p].nodes) node_tri_[fill[n]++] = p;
     }
     std::size_t k = 0;
     for (; k + L <= face_pieces_.size(); k += L) {

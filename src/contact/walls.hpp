@@ -212,6 +212,12 @@ class Walls {
   /// The plane of piece p alone, as face_planes() finds it (invalid for another kind or a
   /// degenerate triangle).
   void face_plane(PieceId p, FacePlane<Dim>& f) const;
+  /// The active triangles that hold node n, by id (3D; listed by face_planes() with the
+  /// triangles themselves, so as fresh as its planes): the faces around an edge or a vertex.
+  std::span<const PieceId> triangles_at(NodeId n) const {
+    if (static_cast<std::size_t>(n) + 1 >= node_tri_start_.size()) return {};
+    return {node_tri_.data() + node_tri_start_[n], node_tri_.data() + node_tri_start_[n + 1]};
+  }
   std::uint64_t version() const { return version_; }
   /// Changes whenever a node, plane or piece may have moved or changed (what is derived from
   /// the geometry, such as face_planes(), is found again when it differs).
@@ -269,6 +275,8 @@ class Walls {
   // the pieces) they were found at.
   std::vector<FacePlane<Dim>> face_;
   std::vector<PieceId> face_pieces_;
+  std::vector<std::uint32_t> node_tri_start_;  // triangles_at(): CSR by node, listed with face_pieces_
+  std::vector<PieceId> node_tri_;
   std::size_t face_runs_ = 0;  // the first face_runs_ of face_pieces_: runs of simd::kWidth (face_planes())
   std::uint64_t face_version_ = ~std::uint64_t{0};
   std::uint64_t geometry_epoch_ = 0, face_epoch_ = ~std::uint64_t{0};

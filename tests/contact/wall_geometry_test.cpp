@@ -247,10 +247,38 @@ TEST(SharedVertex, ParticleAtACornerSharedByBothTrianglesIsPushedOnceAndTheLoadS
   EXPECT_NEAR(t.sim.walls().load(0).kn_sum, 0.5 * kn, 1e-9 * kn);
 }
 
+/// The outward direction of a mesh at a feature of its triangle p: the face's normal, or the
+/// feature's angle-weighted pseudonormal (every triangle holding it, its unit normal weighted by
+/// its angle at the feature: pi for an edge, which both of its triangles hold whole).
+Vec3 mesh_outward(const Walls<3>& w, PieceId p, const Feature& f) {
+  auto unit_normal = [&](PieceId t) {
+    const auto& n = w.piece(t).nodes;
+    const Vec3 c = cross(w.node_position(n[1]) - w.node_position(n[0]), w.node_position(n[2]) - w.node_position(n[0]));
+    return c / norm(c);
+  };
+  if (f.kind == FeatureKind::Face) return unit_normal(p);
+  Vec3 sum{};
+  for (PieceId t = 0; t < w.piece_count(); ++t) {
+    const auto& n = w.piece(t).nodes;
+    const auto at = [&](NodeId q) { return q == n[0] ? 0 : q == n[1] ? 1 : q == n[2] ? 2 : -1; };
+    const int k = at(f.nodes[0]);
+    if (k < 0) continue;
+    if (f.kind == FeatureKind::Edge) {
+      if (at(f.nodes[1]) >= 0) sum += unit_normal(t);
+      continue;
+    }
+    const Vec3 u = w.node_position(n[static_cast<std::size_t>((k + 1) % 3)]) - w.node_position(f.nodes[0]);
+    const Vec3 v = w.node_position(n[static_cast<std::size_t>((k + 2) % 3)]) - w.node_position(f.nodes[0]);
+    sum += std::acos(dot(u, v) / (norm(u) * norm(v))) * unit_normal(t);
+  }
+  return sum;
+}
+
 /// The contact rule of a mesh, spelled out without the pass's shortcuts (its face planes,
 /// barycentric culls, the edges it leaves unsolved when a face holds them): each triangle's
-/// closest point, one-sided; an edge or vertex contact dropped where a touching face contact's
-/// triangle holds the feature, else counted once. Returns the contacts and their overlaps' sum.
+/// closest point, one-sided (a centre outside the mesh there: mesh_outward); an edge or vertex
+/// contact dropped where a touching face contact's triangle holds the feature, else counted
+/// once. Returns the contacts and their overlaps' sum.
 std::pair<std::size_t, double> mesh_contacts_by_the_rule(const Walls<3>& w, const Vec3& x, double r) {
   struct Touch {
     PieceId piece;
@@ -263,8 +291,7 @@ std::pair<std::size_t, double> mesh_contacts_by_the_rule(const Walls<3>& w, cons
     const Vec3 &a = w.node_position(nodes[0]), &b = w.node_position(nodes[1]), &c = w.node_position(nodes[2]);
     const ClosestPoint<3> cp = closest_on_triangle(x, a, b, c, nodes);
     const double dist = std::sqrt(cp.distance2);
-    const Vec3 outward = cross(b - a, c - a);
-    const bool behind = dot(cp.point - x, outward) < 0.0;  // the centre past the face
+    const bool behind = dot(x - cp.point, mesh_outward(w, p, cp.feature)) > 0.0;  // the centre past the mesh
     if (dist < r) touch.push_back({p, cp.feature, behind ? r + dist : r - dist});
   }
   std::size_t count = 0;
@@ -287,6 +314,40 @@ std::pair<std::size_t, double> mesh_contacts_by_the_rule(const Walls<3>& w, cons
     overlaps += t.overlap;
   }
   return {count, overlaps};
+}
+
+TEST(OneSidedTriangle, ACentreInsideBesideARidgeIsNotTakenForOnePastTheSlopeBelowIt) {
+  // A ridge along P-Q (x axis) where a flat part (z = 0: T1, and F beside it, holding P only)
+  // meets a part sloping away below it (T2: outward (0, -1, -1) / sqrt 2); the particles are
+  // above (z > 0). A centre over F, near the ridge, is inside the mesh but outside the plane of
+  // T2, whose closest point to it is on the ridge edge (which no face contact holds). It
+  // touches F (height 0.03) and the edge (distance d): overlaps r - 0.03 and r - d. Taken as
+  // past T2, the edge's overlap would be r + d, and the force push it out and down.
+  Simulation<3> sim{SimulationSettings<3>{}};
+  auto& w = sim.walls();
+  const NodeId P = w.add_node(Vec3{{0, 0, 0}}), Q = w.add_node(Vec3{{1, 0, 0}});
+  const NodeId M = w.add_node(Vec3{{0.5, -1, 0}}), N = w.add_node(Vec3{{-1, -0.2, 0}});
+  const NodeId R = w.add_node(Vec3{{0.5, 1, -1}});
+  w.add_piece({P, Q, M});  // T1 (anticlockwise seen from outside: normals outward)
+  w.add_piece({P, M, N});  // F
+  w.add_piece({P, R, Q});  // T2
+  const double r = 0.1;
+  const Vec3 x{{0.01, -0.05, 0.03}};
+  sim.particles().add(0, x, r, 2650.0);
+  sim.initialize();
+  sim.contacts().update(sim.particles(), sim.walls());
+  sim.particles().clear_forces();
+  sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+  const double kn = sim.contacts().settings().wall[0].kn;
+  const double d = std::sqrt(0.05 * 0.05 + 0.03 * 0.03);
+  EXPECT_EQ(sim.contacts().stats().wall_contacts, 2u);
+  EXPECT_NEAR(w.load(1).normal_force, kn * (r - 0.03), 1e-9 * kn);
+  EXPECT_NEAR(w.load(2).normal_force, kn * (r - d), 1e-9 * kn);
+  EXPECT_DOUBLE_EQ(w.load(0).normal_force, 0.0);
+  EXPECT_GT(sim.particles().force[0][2], 0.0);  // pushed up, into the specimen
+  const auto [count, overlaps] = mesh_contacts_by_the_rule(w, x, r);
+  EXPECT_EQ(count, 2u);
+  EXPECT_NEAR(overlaps, (r - 0.03) + (r - d), 1e-12);
 }
 
 TEST(MeshContacts, MatchTheRuleAtRandomCentresNearAFoldedMeshOfObtuseTriangles) {
