@@ -1869,6 +1869,48 @@ void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* 
   }
 }
 
+namespace {
+/// Whether a centre offset by d from its closest point on triangle p is outside the mesh: at
+/// the face, outside its plane; at an edge or a vertex, outside by its pseudonormal, the
+/// normals of the triangles that hold it summed (at a vertex weighted by their angles there:
+/// Baerentzen and Aanaes 2005), which is right on both sides of a valley and of a ridge. The
+/// plane of the one triangle is not: past a ridge the membrane makes where a wider ring meets a
+/// narrower one, a centre inside is outside the plane of the sloping triangle below the ridge
+/// (3D WRA shear at 13%: such a particle's edge contact flipped between overlaps of 0.2 and 1.8
+/// radii from step to step, which kept it rattling at 2-17 m/s). An edge's triangles are two
+/// (a manifold mesh: the one across, Walls::triangle_across); a vertex's angles are found only
+/// where its triangles' planes disagree. Out of line: some 300 contacts a step ask, of 3,500.
+[[gnu::noinline]] bool outside_mesh(const Walls<3>& W, const FacePlane<3>* face, const ClosestPoint<3>& cp, PieceId p,
+                                    const Vec3& d) {
+  if (cp.feature.kind == FeatureKind::Face) return dot(d, face[p].normal) > 0.0;
+  const auto& nodes = W.piece(p).nodes;
+  const NodeId a = cp.feature.nodes[0], b = cp.feature.nodes[1];
+  if (cp.feature.kind == FeatureKind::Edge) {
+    const int k = nodes[0] != a && nodes[0] != b ? 0 : nodes[1] != a && nodes[1] != b ? 1 : 2;  // opposite the edge
+    Vec3 n = face[p].normal;
+    if (const PieceId t = W.triangle_across(p, k); t != Walls<3>::kNoPiece && face[t].valid()) n += face[t].normal;
+    return dot(d, n) > 0.0;
+  }
+  bool in = false, out = false;
+  for (const PieceId t : W.triangles_at(a)) {
+    if (!face[t].valid()) continue;
+    (dot(d, face[t].normal) > 0.0 ? out : in) = true;
+  }
+  if (!(in && out)) return out;
+  Vec3 n{};
+  for (const PieceId t : W.triangles_at(a)) {
+    const FacePlane<3>& f = face[t];
+    if (!f.valid()) continue;
+    const auto& tn = W.piece(t).nodes;
+    const int k = tn[0] == a ? 0 : tn[1] == a ? 1 : 2;
+    const Vec3 u = W.node_position(tn[static_cast<std::size_t>((k + 1) % 3)]) - W.node_position(a);
+    const Vec3 v = W.node_position(tn[static_cast<std::size_t>((k + 2) % 3)]) - W.node_position(a);
+    n += std::atan2(norm(cross(u, v)), dot(u, v)) * f.normal;
+  }
+  return dot(d, n) > 0.0;
+}
+}  // namespace
+
 template <int Dim>
 void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double dt, WallRow* first, WallRow* last,
                                    PieceLoad<Dim>* loads, PassStats& st) {
@@ -2019,39 +2061,8 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       c.normal = -c.normal;
       c.distance = -c.distance;
     };
-    // The outward direction of the mesh at a closest point of triangle p, whose sign against
-    // the centre's offset from the point tells outside from inside: at the face its plane's
-    // normal; at an edge or a vertex its pseudonormal, the normals of the triangles that hold
-    // it summed (at a vertex weighted by their angles there: Baerentzen and Aanaes 2005). The
-    // plane of the one triangle does not tell: past a ridge the membrane makes where a wider
-    // ring meets a narrower one, a centre inside is outside the plane of the sloping
-    // triangle below the ridge (3D WRA shear at 13%: such a particle's edge contact flipped
-    // between overlaps of 0.2 and 1.8 radii from step to step, which kept it rattling at 2-17 m/s).
-    auto outward_at = [&](const ClosestPoint<Dim>& cp, PieceId p) __attribute__((always_inline)) {
-      if constexpr (Dim == 3) {
-        if (cp.feature.kind == FeatureKind::Face) return face_[p].normal;
-        const NodeId a = cp.feature.nodes[0], b = cp.feature.nodes[1];
-        V n{};
-        for (const PieceId t : W.triangles_at(a)) {
-          const FacePlane& f = face_[t];
-          if (!f.valid()) continue;
-          const auto& tn = W.piece(t).nodes;
-          if (cp.feature.kind == FeatureKind::Edge) {
-            if (tn[0] == b || tn[1] == b || tn[2] == b) n += f.normal;
-            continue;
-          }
-          const int k = tn[0] == a ? 0 : tn[1] == a ? 1 : 2;
-          const V u = W.node_position(tn[static_cast<std::size_t>((k + 1) % 3)]) - W.node_position(a);
-          const V v = W.node_position(tn[static_cast<std::size_t>((k + 2) % 3)]) - W.node_position(a);
-          n += std::atan2(norm(cross(u, v)), dot(u, v)) * f.normal;
-        }
-        return n;
-      } else {
-        return V{};
-      }
-    };
     // The closest point of a mesh piece and what it gives the candidate: distance, normal,
-    // whether it touches (one-sided for triangles: outside the mesh, see outward_at).
+    // whether it touches (one-sided for triangles: outside the mesh, see outside_mesh).
     // `past`: the node whose weight alone is below zero (past_one_edge), -1 if not known.
     // Inlined: called from two places it was a call, with a vzeroupper before it and a third
     // of its samples at the return (3D WSA preset: wall rows -0.0015 to -0.003 pair times).
@@ -2074,7 +2085,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         // centre pushed past the mesh, up to one radius, is still pushed back in, so that a
         // soft membrane under a strong force chain holds its particle instead of passing it.
         // The side of a closest point on the face is the plane's; of one on an edge or a
-        // vertex, found once the contact is kept (outward_at, at its force: most are dropped,
+        // vertex, found once the contact is kept (outside_mesh, at its force: most are dropped,
         // held by a face).
         const FacePlane& f = face_[p];
         if (!f.valid()) return;
@@ -2290,7 +2301,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         vwall = W.cylinder_of(p).radial_velocity * nrm;
       } else {
         if constexpr (Dim == 3)
-          if (c.side_pending && dot(x - c.cp.point, outward_at(c.cp, p)) > 0.0) past_the_mesh(c);
+          if (c.side_pending && outside_mesh(W, face_, c.cp, p, x - c.cp.point)) past_the_mesh(c);
         nrm = c.normal;
         vwall = mesh_velocity(pc, c.cp.weights);
       }

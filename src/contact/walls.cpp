@@ -367,6 +367,20 @@ const std::vector<FacePlane<Dim>>& Walls<Dim>::face_planes() {
       for (PieceId p = 0; p < pieces_.size(); ++p)  // (in id order in every node's list)
         if (pieces_[p].active && pieces_[p].kind == PieceKind::Triangle)
           for (NodeId n : pieces_[p].nodes) node_tri_[fill[n]++] = p;
+      tri_across_.assign(pieces_.size(), {kNoPiece, kNoPiece, kNoPiece});
+      for (PieceId p : face_pieces_) {
+        const auto& nodes = pieces_[p].nodes;
+        for (int k = 0; k < 3; ++k) {
+          const NodeId a = nodes[static_cast<std::size_t>((k + 1) % 3)], b = nodes[static_cast<std::size_t>((k + 2) % 3)];
+          for (const PieceId t : triangles_at(a)) {
+            const auto& tn = pieces_[t].nodes;
+            if (t != p && (tn[0] == b || tn[1] == b || tn[2] == b)) {
+              tri_across_[p][static_cast<std::size_t>(k)] = t;
+              break;
+            }
+          }
+        }
+      }
     }
     std::size_t k = 0;
     for (; k + L <= face_pieces_.size(); k += L) {

@@ -218,6 +218,13 @@ class Walls {
     if (static_cast<std::size_t>(n) + 1 >= node_tri_start_.size()) return {};
     return {node_tri_.data() + node_tri_start_[n], node_tri_.data() + node_tri_start_[n + 1]};
   }
+  /// The active triangle across the edge of triangle p opposite its node k (k = 0, 1, 2), the
+  /// first other one in id order that holds both of that edge's nodes; kNoPiece for none (the
+  /// mesh's border). Listed with triangles_at().
+  static constexpr PieceId kNoPiece = ~PieceId{0};
+  PieceId triangle_across(PieceId p, int k) const {
+    return p < tri_across_.size() ? tri_across_[p][static_cast<std::size_t>(k)] : kNoPiece;
+  }
   std::uint64_t version() const { return version_; }
   /// Changes whenever a node, plane or piece may have moved or changed (what is derived from
   /// the geometry, such as face_planes(), is found again when it differs).
@@ -277,6 +284,7 @@ class Walls {
   std::vector<PieceId> face_pieces_;
   std::vector<std::uint32_t> node_tri_start_;  // triangles_at(): CSR by node, listed with face_pieces_
   std::vector<PieceId> node_tri_;
+  std::vector<std::array<PieceId, 3>> tri_across_;  // triangle_across(), by piece id
   std::size_t face_runs_ = 0;  // the first face_runs_ of face_pieces_: runs of simd::kWidth (face_planes())
   std::uint64_t face_version_ = ~std::uint64_t{0};
   std::uint64_t geometry_epoch_ = 0, face_epoch_ = ~std::uint64_t{0};
