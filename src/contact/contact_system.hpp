@@ -381,8 +381,8 @@ class ContactSystem {
   int threads_ = 0;
 
   // Particle pairs, CSR by the slot of the owner (the lower slot of the two), rows by partner id.
-  // On AlignedVector, as the particles' fields: in huge pages at a million particles (the TLB's
-  // misses on the lists' 4 KiB pages were a third of the growth of bench/scaling's cost).
+  // On AlignedVector, as the particles' fields: in huge pages at a million particles (see
+  // core/aligned.hpp for what that was measured to give).
   AlignedVector<std::uint32_t> pair_start_;
   AlignedVector<std::uint32_t> pair_j_;
   // The history of each pair in two arrays: a pass of a law without rolling resistance reads
