@@ -3,7 +3,7 @@
 
     bench/boundary-overhead/run.py [--flexdem build/release/flexdem] [--dims 2,3] [--strain 0.004]
                                    [--reps 2] [--specimen-2d CSV] [--specimen-3d CSV] [--preset paper|small]
-                                   [--window A:B --work DIR]
+                                   [--window A:B --work DIR | --segments K]
 
 Each case is a `flexdem run` of the preset (configs/biaxial-<preset>.toml, configs/triaxial-<preset>.toml)
 from the same consolidated specimen (`specimen.file`; without one, a first rigid run makes it),
@@ -26,6 +26,15 @@ checkpoint waits for the next list rebuild, so the window starts a little past A
 --work: a later call with the same --work and A starts from it), then every rep resumes a copy of
 that folder to B. The window's measures are the resumed run's own profile (log.txt): its step
 time (the stages' sum), its pair and particle-wall seconds, over its steps.
+
+--segments K shears every case to --strain in K parts, the cases taking turns part by part (rigid,
+WRA, WSA; then WRA, WSA, rigid; ...): each part ends at the first list rebuild past k/K of the
+strain with a checkpoint, and the next resumes it. The trajectory is the one of a run without
+parts, a resumed run adds its time to its checkpoint's, and the measures are those of the whole
+shear; but a drift of the machine's speed slower than a part (on this VM, the speed changes by
+several percent from one ten minutes to the next) falls on every case alike, so that the step
+times themselves compare, without the pair-time unit (which takes the pairs as the same work in
+every case: a membrane's specimen has 0.5-1% fewer contacts than the rigid cylinder's).
 """
 import argparse
 import csv
@@ -85,6 +94,48 @@ def flexdem_resume(exe, folder, strain, threads):
                 wall_row_seconds_per_10k_steps=walls * per_10k, shear_steps=steps)
 
 
+def shear_steps(exe, config, work, name, settings, threads):
+    """The step at which the case's shear reaches a strain, as a function of it (a probe run finds
+    where the shear starts)."""
+    if (work / f"probe-{name}").exists():
+        shutil.rmtree(work / f"probe-{name}")
+    probe = flexdem_run(exe, config, work / f"probe-{name}", dict(settings, **{"test.target_strain": 1e-5}), threads)
+    before = probe["steps"] - probe["shear_steps"]  # consolidation and re-equilibration
+    return lambda strain: before + int(strain / (probe["strain_rate"] * probe["dt"])) + 1
+
+
+def segmented(exe, config, work, dim, rep, case_settings, strain, segments, threads):
+    """Every case of `dim` sheared to `strain` in `segments` parts, the cases taking turns part by
+    part (in an order rotated each part and each rep): each case's summary, its times summed over
+    its parts (a resumed run adds its own to its checkpoint's), so that a drift of the machine's
+    speed longer than a part falls on every case alike. A part ends at the first list rebuild past
+    its strain, with a checkpoint (run.stop_after_steps): the trajectory is the run's without
+    parts, and the time of writing and reading the checkpoints is not in the shear's."""
+    names = [name for name, _ in cases(dim)]
+    plan = {}
+    for name in names:
+        tag = f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
+        case = case_settings(name)
+        step_at = shear_steps(exe, config, work, tag, case, threads)
+        stops = [step_at(strain * (k + 1) / segments) for k in range(segments - 1)]
+        out = work / f"{tag}-{rep}"
+        if out.exists():
+            shutil.rmtree(out)
+        plan[name] = (case, out, stops)
+    for k in range(segments):
+        turn = (k + rep) % len(names)
+        for name in names[turn:] + names[:turn]:
+            case, out, stops = plan[name]
+            stop = {"run.stop_after_steps": stops[k] if k < segments - 1 else 0}
+            if k == 0:
+                flexdem(exe, ["run", config, "-o", out], dict(case, **stop), threads)
+            else:
+                flexdem(exe, ["resume", out], stop, threads)
+            if k < segments - 1 and not (out / "checkpoint.bin").exists():
+                sys.exit(f"{out}: part {k + 1} stopped without a checkpoint")
+    return {name: json.loads((plan[name][1] / "summary.json").read_text()) for name in names}
+
+
 def stopped_at(exe, config, work, name, settings, strain, threads):
     """The folder of the case stopped with a checkpoint just past `strain` (made once in `work`)."""
     folder = work / f"stopped-{name}-{strain}"
@@ -94,9 +145,7 @@ def stopped_at(exe, config, work, name, settings, strain, threads):
         shutil.rmtree(folder)
     if (work / f"probe-{name}").exists():
         shutil.rmtree(work / f"probe-{name}")
-    probe = flexdem_run(exe, config, work / f"probe-{name}", dict(settings, **{"test.target_strain": 1e-5}), threads)
-    before = probe["steps"] - probe["shear_steps"]  # consolidation and re-equilibration
-    stop = before + int(strain / (probe["strain_rate"] * probe["dt"])) + 1
+    stop = shear_steps(exe, config, work, name, settings, threads)(strain)
     flexdem(exe, ["run", config, "-o", folder], dict(settings, **{"test.target_strain": 0.5, "run.stop_after_steps": stop}),
             threads, why=f"failed to stop at strain {strain}")
     if not (folder / "checkpoint.bin").exists():
@@ -118,10 +167,14 @@ def main():
     ap.add_argument("--results", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--work", default="", help="run folders (default: a temporary folder)")
     ap.add_argument("--window", default="", help="A:B, the shear from axial strain A to B only (see above)")
+    ap.add_argument("--segments", type=int, default=1,
+                    help="the shear of every case in this many parts, the cases taking turns part by part (see above)")
     args = ap.parse_args()
     window = tuple(float(v) for v in args.window.split(":")) if args.window else None
     if window and not args.work:
         sys.exit("--window needs --work (the stopped runs are kept there)")
+    if window and args.segments > 1:
+        sys.exit("--segments is for the whole shear, not a --window")
     exe = Path(args.flexdem).resolve()
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="boundary-overhead-"))
     results = Path(args.results)
@@ -143,12 +196,18 @@ def main():
                 flexdem_run(exe, config, work / f"{dim}d-prepare", dict(common, **{"test.boundary": "rigid"}),
                             args.threads)
                 specimen = work / f"{dim}d-prepare" / "specimen.csv"
+            settings_of = dict(cases(dim))
+            case_settings = lambda name: dict(common, **settings_of[name], **{"specimen.file": str(specimen)})
             for rep in range(args.reps):
+                parts = segmented(exe, config, work, dim, rep, case_settings, args.strain, args.segments,
+                                  args.threads) if args.segments > 1 else None
                 for name, settings in cases(dim):
                     tag = f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
                     out = work / f"{tag}-{rep}"
-                    case = dict(common, **settings, **{"specimen.file": str(specimen)})
-                    if window:
+                    case = case_settings(name)
+                    if parts:
+                        s = parts[name]
+                    elif window:
                         stopped = stopped_at(exe, config, work, tag, case, window[0], args.threads)
                         if out.exists():
                             shutil.rmtree(out)
