@@ -378,9 +378,11 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
     // Interior nodes simd::kWidth at a time where every lane is an ordinary case (a radial
     // normal or none, every raw weight sum above zero, as many neighbours in each lane): each
     // lane the IEEE operations of the node's own pass below, so the same bits; false where a
-    // lane is not such a case (the pass below then takes those nodes one by one).
+    // lane is not such a case (the pass below then takes those nodes one by one). Lanes below
+    // `first` are nodes found already (a ring's last lanes, which overlap the ones before):
+    // found again, the same bits, and not counted again.
     const bool lanes_apply = simd::kWidth > 1 && !Normals::value && (spec_.radial_nodes || !spec_.project_normal);
-    auto node_lanes = [&](std::size_t i0) __attribute__((always_inline)) {
+    auto node_lanes = [&](std::size_t i0, int first) __attribute__((always_inline)) {
       using T = simd::wide;
       constexpr int L = simd::kWidth;
       const T zero = simd::splat<T>(0.0);
@@ -434,7 +436,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         held = simd::load<T>(node_deepest_.data() + i0) > simd::splat<T>(spec_.overlap_guard);
         const auto stop = held & (dot3(v, normal) < zero);
         for (int c = 0; c < 3; ++c) v[c] = simd::select(stop, zero, v[c]);
-        for (int l = 0; l < L; ++l) guarded_steps += simd::test(stop, l) ? 1 : 0;
+        for (int l = first; l < L; ++l) guarded_steps += simd::test(stop, l) ? 1 : 0;
       }
       if (offset_limit) {  // limit_node_offset of an interior node, in lanes
         T r_mean = zero;
@@ -459,7 +461,7 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
         const auto changed = (r > zero) & (bounded != vr) & (b2 != vr);
         const T dv = b2 - vr;
         for (int c = 0; c < 3; ++c) v[c] = simd::select(changed, v[c] + e[c] * dv, v[c]);
-        for (int l = 0; l < L; ++l) offset_limited_steps += simd::test(changed, l) ? 1 : 0;
+        for (int l = first; l < L; ++l) offset_limited_steps += simd::test(changed, l) ? 1 : 0;
       }
       if (side) {
         simd::store3(walls.node_velocity(nodes_[i0]).c.data(), v);
@@ -475,9 +477,15 @@ void FlexibleMesh::control(Walls<3>& walls, const StepContext& ctx) {
       const std::size_t ring_begin = static_cast<std::size_t>(k) * static_cast<std::size_t>(np_);
       const std::size_t ring_end = ring_begin + static_cast<std::size_t>(np_);
       for (std::size_t i = ring_begin; i < ring_end; ++i) {  // (local_node(k, j) without its wrap)
-        if (lanes_apply && !vertex && i + simd::kWidth <= ring_end && node_lanes(i)) {
+        if (lanes_apply && !vertex && i + simd::kWidth <= ring_end && node_lanes(i, 0)) {
           i += simd::kWidth - 1;
           continue;
+        }
+        // The ring's last nodes, fewer than a vector: the last simd::kWidth of the ring in lanes
+        // (3D WSA preset: 6 of a ring's 30 nodes, which one by one took a third of the pass).
+        if (lanes_apply && !vertex && i + simd::kWidth > ring_end && ring_end - ring_begin >= simd::kWidth &&
+            node_lanes(ring_end - simd::kWidth, static_cast<int>(i + simd::kWidth - ring_end))) {
+          break;
         }
         const NodeNeighbours& nb = neighbours_[i];
         Vec3 v{{sum[i], sum[n_node + i], sum[2 * n_node + i]}};

@@ -431,31 +431,37 @@ TEST(FlexibleMesh, WsaNodesMoveAlongTheirNormalOnly) {
 }
 
 TEST(FlexibleMesh, TheOverlapGuardStopsANodeFromPushingAParticleThrough) {
-  // A particle touching the mesh only at node (6, 4): each of the six triangles carries 1/6 of
-  // its load and reads a low pressure, so the node would keep moving inward.
-  for (double overlap : {0.2, 0.6}) {
-    FlexibleMeshSpec s = paper_spec();
-    s.servo = MeshServo::Triangle;
-    s.overlap_guard = 0.5;
-    Rig rig(s);
-    const ServoSettings sv = servo_settings();
-    for (std::size_t t : triangles_at(rig.mesh, static_cast<std::uint32_t>(6 * 30 + 4))) {
-      PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
-      l.normal_force = 0.1 * sv.target_pa * rig.mesh.triangle_areas()[t];
-      l.kn_sum = 2e6;
-      l.max_overlap = overlap;
-    }
-    rig.control();
-    const Vec3 v = rig.walls.node_velocity(rig.mesh.node(6, 4));
-    const Vec3 radial{{std::cos(2 * kPi * 4 / 30), std::sin(2 * kPi * 4 / 30), 0.0}};
-    if (overlap < 0.5) {
-      EXPECT_LT(dot(v, radial), 0.0);
-      EXPECT_EQ(rig.mesh.guarded_steps, 0u);
-    } else {
-      EXPECT_EQ(norm(v), 0.0);
-      EXPECT_EQ(rig.mesh.guarded_steps, 7u);  // the node and its six neighbours (same triangles)
-    }
-  }
+  // A particle touching the mesh only at node (6, j): each of the six triangles carries 1/6 of
+  // its load and reads a low pressure, so the node would keep moving inward. Node by node (the
+  // vector area as the normal) and in lanes (the node's own radius), at j = 23 also where a
+  // ring's last lanes overlap the ones before (nodes 22 and 23 found twice, counted once).
+  for (const int j : {4, 23})
+    for (const bool radial_nodes : {false, true})
+      for (double overlap : {0.2, 0.6}) {
+        FlexibleMeshSpec s = paper_spec();
+        s.servo = MeshServo::Triangle;
+        s.overlap_guard = 0.5;
+        s.radial_nodes = radial_nodes;
+        Rig rig(s);
+        const ServoSettings sv = servo_settings();
+        for (std::size_t t : triangles_at(rig.mesh, static_cast<std::uint32_t>(6 * 30 + j))) {
+          PieceLoad<3>& l = rig.walls.load(rig.mesh.triangles()[t]);
+          l.normal_force = 0.1 * sv.target_pa * rig.mesh.triangle_areas()[t];
+          l.kn_sum = 2e6;
+          l.max_overlap = overlap;
+        }
+        rig.control();
+        const Vec3 v = rig.walls.node_velocity(rig.mesh.node(6, j));
+        const Vec3 radial{{std::cos(2 * kPi * j / 30), std::sin(2 * kPi * j / 30), 0.0}};
+        SCOPED_TRACE(::testing::Message() << "node (6, " << j << "), radial nodes " << radial_nodes);
+        if (overlap < 0.5) {
+          EXPECT_LT(dot(v, radial), 0.0);
+          EXPECT_EQ(rig.mesh.guarded_steps, 0u);
+        } else {
+          EXPECT_EQ(norm(v), 0.0);
+          EXPECT_EQ(rig.mesh.guarded_steps, 7u);  // the node and its six neighbours (same triangles)
+        }
+      }
 }
 
 TEST(FlexibleMesh, ANodeStaysWithinTheOffsetLimitOfItsNeighboursAndNeverGoesInAgainstTheGuard) {
