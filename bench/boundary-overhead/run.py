@@ -32,9 +32,11 @@ WRA, WSA; then WRA, WSA, rigid; ...): each part ends at the first list rebuild p
 strain with a checkpoint, and the next resumes it. The trajectory is the one of a run without
 parts, a resumed run adds its time to its checkpoint's, and the measures are those of the whole
 shear; but a drift of the machine's speed slower than a part (on this VM, the speed changes by
-several percent from one ten minutes to the next) falls on every case alike, so that the step
-times themselves compare, without the pair-time unit (which takes the pairs as the same work in
-every case: a membrane's specimen has 0.5-1% fewer contacts than the rigid cylinder's).
+several percent from one ten minutes to the next) falls on every case alike, so that the raw step
+times compare too. A change faster than a part still shows in them (two 3D runs: WRA +6.0% and
++3.6% raw, +4.2% and +4.5% per pair time), so the pair-time unit stays the steadier measure,
+although it takes the pairs as the same work in every case (a membrane's specimen has 0.5-1% fewer
+contacts than the rigid cylinder's).
 """
 import argparse
 import csv
@@ -58,6 +60,11 @@ def cases(dim):
             [(f"flexible N_l={n}", {"test.boundary": "flexible", "test.layers": n}) for n in (5, 10, 15, 20)]
     return [("rigid", {"test.boundary": "rigid"}), ("wra N_l=20", {"test.boundary": "wra", "test.layers": 20}),
             ("wsa N_l=20", {"test.boundary": "wsa", "test.layers": 20})]
+
+
+def case_tag(dim, name):
+    """A case's name in folder names: 3d-wra_N_l20."""
+    return f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
 
 
 def flexdem(exe, args, settings, threads, why="failed"):
@@ -114,7 +121,7 @@ def segmented(exe, config, work, dim, rep, case_settings, strain, segments, thre
     names = [name for name, _ in cases(dim)]
     plan = {}
     for name in names:
-        tag = f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
+        tag = case_tag(dim, name)
         case = case_settings(name)
         step_at = shear_steps(exe, config, work, tag, case, threads)
         stops = [step_at(strain * (k + 1) / segments) for k in range(segments - 1)]
@@ -201,8 +208,8 @@ def main():
             for rep in range(args.reps):
                 parts = segmented(exe, config, work, dim, rep, case_settings, args.strain, args.segments,
                                   args.threads) if args.segments > 1 else None
-                for name, settings in cases(dim):
-                    tag = f"{dim}d-{name.replace(' ', '_').replace('=', '')}"
+                for name in settings_of:
+                    tag = case_tag(dim, name)
                     out = work / f"{tag}-{rep}"
                     case = case_settings(name)
                     if parts:
