@@ -1870,19 +1870,19 @@ void ContactSystem<Dim>::apply_stolen(ParticleStore<Dim>& P, const StolenBatch* 
 }
 
 namespace {
-/// Whether a centre offset by d from its closest point on triangle p is outside the mesh: at
-/// the face, outside its plane; at an edge or a vertex, outside by its pseudonormal, the
-/// normals of the triangles that hold it summed (at a vertex weighted by their angles there:
-/// Baerentzen and Aanaes 2005), which is right on both sides of a valley and of a ridge. The
-/// plane of the one triangle is not: past a ridge the membrane makes where a wider ring meets a
-/// narrower one, a centre inside is outside the plane of the sloping triangle below the ridge
+/// Whether a centre offset by d from its closest point on an edge or a vertex of triangle p is
+/// outside the mesh (on the face, the plane decides: wall_rows' `closest`): outside by the
+/// feature's pseudonormal, the normals of the triangles that hold it summed (at a vertex
+/// weighted by their angles there: Baerentzen and Aanaes 2005), which is right on both sides
+/// of a valley and of a ridge. The plane of the one triangle is not: past a ridge the membrane
+/// makes where a wider ring meets a narrower one, a centre inside is outside the plane of the
+/// sloping triangle below the ridge
 /// (3D WRA shear at 13%: such a particle's edge contact flipped between overlaps of 0.2 and 1.8
 /// radii from step to step, which kept it rattling at 2-17 m/s). An edge's triangles are two
 /// (a manifold mesh: the one across, Walls::triangle_across); a vertex's angles are found only
 /// where its triangles' planes disagree. Out of line: some 300 contacts a step ask, of 3,500.
 [[gnu::noinline]] bool outside_mesh(const Walls<3>& W, const FacePlane<3>* face, const ClosestPoint<3>& cp, PieceId p,
                                     const Vec3& d) {
-  if (cp.feature.kind == FeatureKind::Face) return dot(d, face[p].normal) > 0.0;
   const auto& nodes = W.piece(p).nodes;
   const NodeId a = cp.feature.nodes[0], b = cp.feature.nodes[1];
   if (cp.feature.kind == FeatureKind::Edge) {
