@@ -1395,8 +1395,8 @@ typename ContactSystem<Dim>::PassTimes ContactSystem<Dim>::force_pass(ParticleSt
   if (thread_loads_.size() < static_cast<std::size_t>(nt)) thread_loads_.resize(static_cast<std::size_t>(nt));
   for (auto& h : halo_) {
     if (h.force.size() != n) {
-      h.force.assign(n, V{});
-      h.moment.assign(n, R{});
+      h.force = UntouchedArray<V>(n);
+      h.moment = UntouchedArray<R>(n);
     }
     h.touched.assign(n / Halo::kChunk + 1, 0);
   }

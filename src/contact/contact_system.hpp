@@ -39,6 +39,7 @@
 #include "contact/contact_law.hpp"
 #include "contact/geometry.hpp"
 #include "contact/walls.hpp"
+#include "core/aligned.hpp"
 #include "core/parallel.hpp"
 #include "core/types.hpp"
 #include "particles/integrator.hpp"
@@ -224,8 +225,9 @@ class ContactSystem {
   /// directly, on other slots into its buffer (halo, combined afterwards in thread order).
   struct Halo {
     static constexpr std::size_t kChunk = 64;  // slots per flag of `touched`
-    std::vector<V> force;
-    std::vector<R> moment;
+    // Written only in the chunks a pass touches (its pages resident only there).
+    UntouchedArray<V> force;
+    UntouchedArray<R> moment;
     std::vector<std::uint8_t> touched;  // per chunk of slots: written in this pass (only those are read)
 
     /// -f and m to slot j's entries. A chunk is zeroed by its first write of the pass, not by
@@ -236,8 +238,8 @@ class ContactSystem {
       std::uint8_t& written = touched[j / kChunk];
       if (!written) {
         const std::size_t first = j - j % kChunk, last = std::min(force.size(), first + kChunk);
-        std::fill(force.begin() + static_cast<std::ptrdiff_t>(first), force.begin() + static_cast<std::ptrdiff_t>(last), V{});
-        std::fill(moment.begin() + static_cast<std::ptrdiff_t>(first), moment.begin() + static_cast<std::ptrdiff_t>(last), R{});
+        std::fill(force.data() + first, force.data() + last, V{});
+        std::fill(moment.data() + first, moment.data() + last, R{});
         written = 1;
       }
       force[j] -= f;

@@ -27,6 +27,8 @@
 #include <cstddef>
 #include <limits>
 #include <new>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #if defined(__linux__)
@@ -84,5 +86,58 @@ struct PageAligned {
 /// A std::vector on PageAligned storage.
 template <class T>
 using AlignedVector = std::vector<T, PageAligned<T>>;
+
+/// A fixed-size array of a trivial type whose elements are not written when it is made: its
+/// pages become resident only where it is written (fresh anonymous pages, mmap on Linux), so
+/// a large array of which a pass writes a few stretches costs the memory of those only. Its
+/// values are unspecified until written. (The force pass's per-thread halo: one array of n
+/// forces per thread, of which a thread writes the slots its rows' partners hold outside its
+/// own block, a few percent of them; zero-filled, the halos of 2 threads were 96 of the
+/// 1,080 peak bytes per particle at 994k, bench/scaling.)
+template <class T>
+class UntouchedArray {
+  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+
+ public:
+  UntouchedArray() = default;
+  explicit UntouchedArray(std::size_t n) : size_(n) {
+    if (n == 0) return;
+    bytes_ = n * sizeof(T);
+#if defined(__linux__)
+    void* p = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (p == MAP_FAILED) throw std::bad_alloc();
+    data_ = static_cast<T*>(p);
+#else
+    data_ = static_cast<T*>(::operator new(bytes_, std::align_val_t(64)));
+#endif
+  }
+  UntouchedArray(UntouchedArray&& o) noexcept { swap(o); }
+  UntouchedArray& operator=(UntouchedArray&& o) noexcept {
+    UntouchedArray(std::move(o)).swap(*this);
+    return *this;
+  }
+  ~UntouchedArray() {
+    if (!data_) return;
+#if defined(__linux__)
+    munmap(data_, bytes_);
+#else
+    ::operator delete(data_, std::align_val_t(64));
+#endif
+  }
+
+  std::size_t size() const { return size_; }
+  T* data() { return data_; }
+  T& operator[](std::size_t i) { return data_[i]; }
+  const T& operator[](std::size_t i) const { return data_[i]; }
+
+ private:
+  void swap(UntouchedArray& o) noexcept {
+    std::swap(data_, o.data_);
+    std::swap(size_, o.size_);
+    std::swap(bytes_, o.bytes_);
+  }
+  T* data_ = nullptr;
+  std::size_t size_ = 0, bytes_ = 0;
+};
 
 }  // namespace flexdem
