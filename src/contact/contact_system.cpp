@@ -1,4 +1,5 @@
 #include "contact/contact_system.hpp"
+#include "core/simd.hpp"
 
 #include "contact/pair_kernel.hpp"
 #include "core/profile.hpp"
@@ -136,23 +137,42 @@ void ContactSystem<Dim>::skin_extent(const ParticleStore<Dim>& particles, SlotRa
   const double* r = particles.radius.data();
   const double* r0 = radius_at_build_.data();
   const double* w = skin_weight_.data();
-  // Four maxima of each in registers (the references may alias the arrays: through them the
-  // maxima were stored and reloaded at every slot, a chain through memory; 4.6% of a 3D run).
-  // A maximum is the same whatever the grouping.
-  constexpr std::size_t kWays = 4;
-  std::array<double, kWays> m{d2, d2, d2, d2}, g{grown, grown, grown, grown};
+  // simd::kWidth slots at a time, each lane the scalar loop's operations (norm2's: the squares
+  // summed from x, then y, then z, no fused multiply-add), the components taken apart from
+  // the vectors' rows in registers (simd::load3); a maximum is the same whatever the grouping.
+  // (Four scalar maxima, 2.2% of the 3D paper preset's samples: the loop was not vectorised.)
   std::size_t i = items.first;
-  for (; i + kWays <= items.last; i += kWays)
-    for (std::size_t k = 0; k < kWays; ++k) {
-      m[k] = std::max(m[k], norm2(x[i + k] - x0[i + k]) * w[i + k]);
-      g[k] = std::max(g[k], r[i + k] - r0[i + k]);
+  if constexpr (simd::kWidth > 1) {
+    using T = simd::wide;
+    constexpr int L = simd::kWidth;
+    T m = simd::splat<T>(d2), g = simd::splat<T>(grown);
+    const double* xf = reinterpret_cast<const double*>(x);
+    const double* x0f = reinterpret_cast<const double*>(x0);
+    for (; i + L <= items.last; i += L) {
+      T a[Dim], b[Dim];
+      if constexpr (Dim == 3) {
+        simd::load3(xf + 3 * i, a);
+        simd::load3(x0f + 3 * i, b);
+      } else {
+        simd::load2(xf + 2 * i, a);
+        simd::load2(x0f + 2 * i, b);
+      }
+      T sum = (a[0] - b[0]) * (a[0] - b[0]);
+      for (int d = 1; d < Dim; ++d) sum = sum + (a[d] - b[d]) * (a[d] - b[d]);
+      const T v = sum * simd::load<T>(w + i);
+      m = m < v ? v : m;  // std::max's choice, lane by lane
+      const T gr = simd::load<T>(r + i) - simd::load<T>(r0 + i);
+      g = g < gr ? gr : g;
     }
-  for (; i < items.last; ++i) {
-    m[0] = std::max(m[0], norm2(x[i] - x0[i]) * w[i]);
-    g[0] = std::max(g[0], r[i] - r0[i]);
+    for (int l = 0; l < L; ++l) {
+      d2 = std::max(d2, m[l]);
+      grown = std::max(grown, g[l]);
+    }
   }
-  d2 = std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
-  grown = std::max(std::max(g[0], g[1]), std::max(g[2], g[3]));
+  for (; i < items.last; ++i) {
+    d2 = std::max(d2, norm2(x[i] - x0[i]) * w[i]);
+    grown = std::max(grown, r[i] - r0[i]);
+  }
 }
 
 template <int Dim>
