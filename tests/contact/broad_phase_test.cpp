@@ -69,6 +69,48 @@ TEST(BroadPhase, RebuildsOnlyWhenTheSkinIsUsedUp) {
   EXPECT_EQ(sim.contacts().stats().rebuilds, 2u);
 }
 
+// The skin check takes the slots simd::kWidth at a time, then the rest one by one: a particle
+// that uses up its skin, by moving or by growing, is caught in whatever slot it sits (fails with
+// a lane left out of the maxima, or the tail's slots skipped).
+template <int Dim>
+void skin_used_up_in_every_slot() {
+  for (const std::size_t k : {0, 3, 7, 8, 13, 31, 36}) {
+    for (const bool grow : {false, true}) {
+      SimulationSettings<Dim> s;
+      s.contact.skin = 0.02;
+      s.contact.own_skin_factor = 0.0;
+      s.contact.patch_lists = false;
+      s.motion.local_damping = 0.0;
+      s.dt = 1e-5;
+      Simulation<Dim> sim(s);
+      for (std::size_t i = 0; i < 37; ++i) {  // a lattice 1 m apart: nothing touches
+        Vec<Dim> x{};
+        x[0] = static_cast<double>(i % 6);
+        x[1] = static_cast<double>(i / 6);
+        sim.particles().add(i, x, 0.1, 2650.0);
+      }
+      sim.initialize();
+      sim.run(1);  // the first build (the slots in cell order)
+      ASSERT_EQ(sim.contacts().stats().rebuilds, 1u);
+      if (grow) {
+        sim.particles().radius[k] += 0.0099;  // just below half the skin
+        sim.run(10);
+        EXPECT_EQ(sim.contacts().stats().rebuilds, 1u) << k;
+        sim.particles().radius[k] += 0.0002;
+        sim.run(1);
+      } else {
+        sim.particles().velocity[k][0] = 1.0;  // 1e-5 m per step: past half the skin after 1000
+        sim.run(998);
+        EXPECT_EQ(sim.contacts().stats().rebuilds, 1u) << k;
+        sim.run(4);
+      }
+      EXPECT_EQ(sim.contacts().stats().rebuilds, 2u) << "slot " << k << (grow ? " grown" : " moved");
+    }
+  }
+}
+TEST(BroadPhase, ASkinUsedUpIsCaughtInEverySlot2D) { skin_used_up_in_every_slot<2>(); }
+TEST(BroadPhase, ASkinUsedUpIsCaughtInEverySlot3D) { skin_used_up_in_every_slot<3>(); }
+
 // Own skins: a particle that moved half the skin over the lists' life gets twice that as its own
 // skin at the rebuild (room left by its radius below rmax), so the next lists last twice as long
 // (fails with one skin for all: a rebuild every 1000 steps).
