@@ -111,19 +111,20 @@ class UntouchedArray {
     data_ = static_cast<T*>(::operator new(bytes_, std::align_val_t(64)));
 #endif
   }
-  UntouchedArray(UntouchedArray&& o) noexcept { swap(o); }
+  UntouchedArray(UntouchedArray&& o) noexcept
+      : data_(std::exchange(o.data_, nullptr)), size_(std::exchange(o.size_, 0)), bytes_(std::exchange(o.bytes_, 0)) {}
   UntouchedArray& operator=(UntouchedArray&& o) noexcept {
-    UntouchedArray(std::move(o)).swap(*this);
+    if (this != &o) {
+      release();
+      data_ = std::exchange(o.data_, nullptr);
+      size_ = std::exchange(o.size_, 0);
+      bytes_ = std::exchange(o.bytes_, 0);
+    }
     return *this;
   }
-  ~UntouchedArray() {
-    if (!data_) return;
-#if defined(__linux__)
-    munmap(data_, bytes_);
-#else
-    ::operator delete(data_, std::align_val_t(64));
-#endif
-  }
+  UntouchedArray(const UntouchedArray&) = delete;
+  UntouchedArray& operator=(const UntouchedArray&) = delete;
+  ~UntouchedArray() { release(); }
 
   std::size_t size() const { return size_; }
   T* data() { return data_; }
@@ -131,10 +132,14 @@ class UntouchedArray {
   const T& operator[](std::size_t i) const { return data_[i]; }
 
  private:
-  void swap(UntouchedArray& o) noexcept {
-    std::swap(data_, o.data_);
-    std::swap(size_, o.size_);
-    std::swap(bytes_, o.bytes_);
+  void release() noexcept {
+    if (!data_) return;
+#if defined(__linux__)
+    munmap(data_, bytes_);
+#else
+    ::operator delete(data_, std::align_val_t(64));
+#endif
+    data_ = nullptr;
   }
   T* data_ = nullptr;
   std::size_t size_ = 0, bytes_ = 0;
