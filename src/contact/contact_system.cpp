@@ -1,8 +1,8 @@
 #include "contact/contact_system.hpp"
-#include "core/simd.hpp"
 
 #include "contact/pair_kernel.hpp"
 #include "core/profile.hpp"
+#include "core/simd.hpp"
 
 #include <algorithm>
 #include <thread>

@@ -112,12 +112,6 @@ constexpr Index every_second(std::index_sequence<K...>) {
 }
 }  // namespace detail
 
-/// The shuffle indices 2 k + D, k < L (component D of L consecutive 2-vectors).
-template <class Index, int L, int D>
-constexpr Index make_index() {
-  return detail::every_second<Index, D>(std::make_index_sequence<static_cast<std::size_t>(L)>{});
-}
-
 /// lanes<T> consecutive 3-vectors from memory (x0 y0 z0 x1 y1 z1 ...), by component: lane l of
 /// out[d] is q[3 l + d]. Three loads and two shuffles a component (GCC), where building the
 /// lanes costs a load and an insert a double.
@@ -144,7 +138,6 @@ template <class T>
   }
 }
 
-/// load3 the other way: lane l of v[d] to q[3 l + d].
 /// The 2-vectors q[0, 2 lanes<T>) as their components: out[d] lane l = q[2 l + d].
 template <class T>
 [[gnu::always_inline]] inline void load2(const double* q, T (&out)[2]) {
@@ -155,9 +148,10 @@ template <class T>
   } else {
 #if defined(__GNUC__) && !defined(__clang__)
     typedef long long Index __attribute__((vector_size(sizeof(T))));
+    constexpr auto seq = std::make_index_sequence<static_cast<std::size_t>(L)>{};
     const T v0 = load<T>(q), v1 = load<T>(q + L);
-    out[0] = __builtin_shuffle(v0, v1, make_index<Index, L, 0>());
-    out[1] = __builtin_shuffle(v0, v1, make_index<Index, L, 1>());
+    out[0] = __builtin_shuffle(v0, v1, detail::every_second<Index, 0>(seq));
+    out[1] = __builtin_shuffle(v0, v1, detail::every_second<Index, 1>(seq));
 #else
     for (int d = 0; d < 2; ++d)
       for (int l = 0; l < L; ++l) out[d][l] = q[2 * l + d];
@@ -165,6 +159,7 @@ template <class T>
   }
 }
 
+/// load3 the other way: lane l of v[d] to q[3 l + d].
 template <class T>
 [[gnu::always_inline]] inline void store3(double* q, const T (&v)[3]) {
   constexpr int L = lanes<T>;
