@@ -195,6 +195,17 @@ class CellGrid {
   }
   double cell_size(int d = 0) const { return cell_[d]; }
   std::size_t cell_count() const { return cell_start_.empty() ? 0 : cell_start_.size() - 1; }
+  /// The largest linear offset of the half stencil (a cell to its last neighbour in the sweep):
+  /// nx + 1 in 2D, nx ny + nx + 1 in 3D. In cell order, a row's partners lie at most this many
+  /// cells on.
+  std::size_t stencil_reach() const {
+    std::size_t reach = 1, layer = 1;
+    for (int d = 0; d + 1 < Dim; ++d) {
+      layer *= static_cast<std::size_t>(dims_[d]);
+      reach += layer;
+    }
+    return reach;
+  }
 
  private:
   std::array<int, Dim> coords(const Vec<Dim>& x) const {

@@ -708,6 +708,12 @@ void ContactSystem<Dim>::sort_slots(ParticleStore<Dim>& particles) {
   // order, not Morton: measured on the tiled dense packing, Morton was as fast at 27,600 spheres
   // and 10-25% slower at 220,800 (the neighbours of a row-major sweep lie in nine sequential
   // streams, which the hardware prefetcher follows; Z-order jumps at every block boundary).
+  // How far ahead of its rows the pass meets partners first: the average count of slots in a
+  // stencil's reach of cells, a little more (kLeadMargin). Where a cell layer fits in L2, the
+  // partners there are still in cache, and the pass does not prefetch (kLeadFrom).
+  const std::size_t cells = grid_.cell_count();
+  const std::size_t lead = cells > 0 ? n * grid_.stencil_reach() / cells + kLeadMargin : 0;
+  lead_ = lead_enabled_ && lead >= kLeadFrom ? lead : 0;
   std::vector<std::uint32_t> order;
   order.reserve(n);
   for (std::uint32_t s : grid_.cell_order())
@@ -1733,7 +1739,44 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
   auto writes_own = [&](std::uint32_t j) __attribute__((always_inline)) {
     return !halo || (j >= own.first && j < own.last);
   };
+  // The lead (lead_ slots ahead of the rows): at a million spheres the partners in the cell
+  // layer above are met first in this pass, their velocity, spin, force and moment gathered
+  // from memory (each slot's lines once a pass, in nine streams the hardware prefetcher does
+  // not keep up with). Each flush fetches the lines of the slots up to lead_ past its row, in
+  // slot order, before the pairs reach them. In-process A/B (1 thread, force pass, steps
+  // alternating; the same A/B with both ways off: +0.2%): 994k -3.5% to -5.1% in three runs,
+  // 745k -4.6%, 221k -1.5%; at 27.6k, all in cache, +0.6% (kLeadFrom: not done there). The
+  // positions and radii, which the filter's look-ahead fetches, gave nothing more (alone
+  // -0.9%). A force or moment line is taken only in the thread's own block (another's it
+  // writes through its halo), and not at all for taken chunks (Deferred: their owner applies
+  // them).
+  const std::size_t n_slots = P.position.size();
+  std::size_t lead_next = lead_ > 0 && entries.last > entries.first ? pi[entries.first] + lead_ : n_slots;
+  std::uint32_t row_now = 0;  // the row of the entry that filled the batch
+  auto lead = [&]() {
+    constexpr std::size_t kLine = 64, kSlots = 8;  // 8 slots of a vector array: 3 lines (2D: 2), aligned
+    const std::size_t target = std::min<std::size_t>(std::size_t{row_now} + lead_, n_slots);
+    const std::size_t writes_to = halo ? std::min<std::size_t>(own.last, target) : target;
+    auto fetch = [&](const auto* array, std::size_t s, bool write) {
+      const auto* bytes = reinterpret_cast<const char*>(array + s);
+      const std::size_t span = sizeof(*array) * std::min(kSlots, n_slots - s);
+      for (std::size_t q = 0; q < span; q += kLine) {
+        if (write) __builtin_prefetch(bytes + q, 1);
+        else __builtin_prefetch(bytes + q);
+      }
+    };
+    for (std::size_t s = lead_next & ~(kSlots - 1); s < target; s += kSlots) {
+      fetch(v, s, false);
+      fetch(w, s, false);
+      if (!Deferred && s < writes_to) {
+        fetch(F, s, true);
+        fetch(M, s, true);
+      }
+    }
+    lead_next = std::max(lead_next, target);
+  };
   auto flush = [&](int count, int gone) {
+    if (lead_next < n_slots) lead();
     for (int k = 0; k < gone; ++k) {
       shear[b.gone[k]] = V{};
       roll[b.gone[k]] = R{};
@@ -1849,6 +1892,7 @@ void ContactSystem<Dim>::particle_rows(ParticleStore<Dim>& P, double dt, SlotRan
     count += touching ? 1 : 0;
     gone += !touching & (fn_out[e] != 0.0) ? 1 : 0;
     if (count == B || gone == B) {
+      row_now = i;
       flush(count, gone);
       count = gone = 0;
     }

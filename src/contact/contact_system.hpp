@@ -164,6 +164,11 @@ class ContactSystem {
   /// Tests: `thread` sleeps this long at the start of every threaded force pass and of every
   /// rebuild's pair search, so that the others take its chunks (a run must not change by a bit).
   void delay_thread_for_testing(int thread, std::chrono::microseconds delay) { test_delay_ = {thread, delay}; }
+  /// How many slots ahead of its rows the pass prefetches the partners' velocities, spins,
+  /// forces and moments (0: not at all), found at each spatial sort. Tests: off with
+  /// `disable_lead_for_testing` (a run must not change by a bit).
+  std::size_t lead() const { return lead_; }
+  void disable_lead_for_testing() { lead_enabled_ = false, lead_ = 0; }
   int threads() const { return threads_; }
   /// The last pass's counts (contact_force_sum computed on first use after a pass).
   const ContactStats& stats() const;
@@ -373,12 +378,20 @@ class ContactSystem {
   void certify_held(const WallRow& row, const Walls<Dim>& walls, const std::uint8_t* face);
   // A patch takes the particles past this share of their own skin (a used-up skin is 1)...
   static constexpr double kPatchFrom = 0.5;
+  // The pass's lead (particle_rows): this many slots past the stencil's reach, and only where
+  // that reach is at least kLeadFrom slots (3D: a cell layer of some 4,000 spheres, about 1 MB
+  // of what the pass reads of them; below, they are still in L2 when the pass gets there).
+  static constexpr std::size_t kLeadMargin = 128, kLeadFrom = 4096;
 
   ContactSettings settings_;
   mutable ContactStats stats_;
   mutable bool force_sum_stale_ = false;
   bool force_sum_of_previous_ = false;  // the stale sum is of previous_'s lists (see rebuild())
   CellGrid<Dim> grid_;
+  // The slots from a row to the farthest partners its pass reads for the first time (the cell
+  // layer above, as sorted at the last sort_slots; 0: not prefetched, see particle_rows).
+  std::size_t lead_ = 0;
+  bool lead_enabled_ = true;
   bool stale_ = true;
   int threads_ = 0;
 

@@ -1,6 +1,7 @@
 // The cell grid with a Verlet skin finds exactly the pairs brute force finds.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <memory>
 #include <random>
 
@@ -405,6 +406,53 @@ TEST(ContactHistory, ASharedEdgeContactKeepsItsHistoryWhenItsRowIsReordered) {
   ASSERT_EQ(a->contacts().stats().rebuilds, rebuilds);
   EXPECT_EQ(a->walls().load(0).force, b->walls().load(0).force);
   EXPECT_EQ(a->walls().load(1).force, b->walls().load(1).force);
+}
+
+}  // namespace
+}  // namespace flexdem
+
+namespace flexdem {
+namespace {
+
+/// A slab of overlapping spheres (cell layers of some 5,000), a few steps at `threads`; the
+/// state by identity, and the pass's lead.
+std::pair<std::vector<double>, std::size_t> slab_steps(int threads, bool lead) {
+  SimulationSettings<3> s;
+  s.contact.particle = ContactParams{.kn = 1e4, .ks = 8e3, .friction = 0.3};
+  s.threads = threads;
+  Simulation<3> sim(s);
+  if (!lead) sim.contacts().disable_lead_for_testing();
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::size_t n = 20000;
+  for (std::size_t i = 0; i < n; ++i)
+    sim.particles().add(i, Vec3{{1.5 * u(rng), 1.5 * u(rng), 0.12 * u(rng)}}, 0.006 * (1.0 + u(rng)), 2650.0);
+  sim.run(3);
+  const auto& p = sim.particles();
+  std::vector<double> state(n * 9);
+  for (std::size_t k = 0; k < p.size(); ++k)
+    for (int d = 0; d < 3; ++d) {
+      state[p.id[k] * 9 + d] = p.position[k][d];
+      state[p.id[k] * 9 + 3 + d] = p.velocity[k][d];
+      state[p.id[k] * 9 + 6 + d] = p.omega[k][d];
+    }
+  return {state, sim.contacts().lead()};
+}
+
+// The pass prefetches the cell layer above its rows where a layer is large (ContactSystem::lead):
+// a hint only, so the run is the same to the bit with it and without, at 1 and 2 threads.
+TEST(BroadPhase, ThePassLeadChangesNoBit) {
+  for (const int threads : {1, 2}) {
+    const auto [with, lead] = slab_steps(threads, true);
+    const auto [without, none] = slab_steps(threads, false);
+    EXPECT_GE(lead, 4096u) << "the slab's layers are large enough for the lead";
+    EXPECT_EQ(none, 0u);
+    ASSERT_EQ(with.size(), without.size());
+    EXPECT_EQ(0, std::memcmp(with.data(), without.data(), with.size() * sizeof(double))) << threads << " threads";
+    double moved = 0.0;
+    for (double v : with) moved = std::max(moved, std::abs(v));
+    EXPECT_GT(moved, 0.0);
+  }
 }
 
 }  // namespace
