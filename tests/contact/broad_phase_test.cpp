@@ -408,12 +408,6 @@ TEST(ContactHistory, ASharedEdgeContactKeepsItsHistoryWhenItsRowIsReordered) {
   EXPECT_EQ(a->walls().load(1).force, b->walls().load(1).force);
 }
 
-}  // namespace
-}  // namespace flexdem
-
-namespace flexdem {
-namespace {
-
 /// A slab of overlapping spheres (cell layers of some 5,000), a few steps at `threads`; the
 /// state by identity, and the pass's lead.
 std::pair<std::vector<double>, std::size_t> slab_steps(int threads, bool lead) {
@@ -449,9 +443,10 @@ TEST(BroadPhase, ThePassLeadChangesNoBit) {
     EXPECT_EQ(none, 0u);
     ASSERT_EQ(with.size(), without.size());
     EXPECT_EQ(0, std::memcmp(with.data(), without.data(), with.size() * sizeof(double))) << threads << " threads";
-    double moved = 0.0;
-    for (double v : with) moved = std::max(moved, std::abs(v));
-    EXPECT_GT(moved, 0.0);
+    double speed = 0.0;  // (the spheres start at rest: only the pass's forces move them)
+    for (std::size_t k = 3; k < with.size(); k += 9)
+      for (std::size_t d = 0; d < 3; ++d) speed = std::max(speed, std::abs(with[k + d]));
+    EXPECT_GT(speed, 0.0);
   }
 }
 
