@@ -1996,6 +1996,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     std::uint32_t faces_before = 0;
     int owner = -1;   // -1: kept (owns its contact); >= 0: merged into that candidate; -2: dropped
     int shares = 1;   // pieces the owned contact is split among
+    bool found = false;  // a pending one: its closest point found (not cleared as held by a face)
   };
   // Per thread (the threads run wall_rows side by side), kept between calls: a force pass calls
   // it once per block of rows, and two allocations per call cost more than a block's rows.
@@ -2298,9 +2299,35 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       // (the membrane's usual case: a particle on one face near its neighbour's edge). One that
       // is not held is closest to that edge: its closest point from that edge's tests only.
       // (Only the faces applied after it and the face candidates can hold its edge.)
+      // Two triangles past the line of the edge they share (a particle over the edge, beside both
+      // faces): the closest point of each is that edge's to the centre, one point. Found for the
+      // first, taken by the second (its weights by node; the side is each one's, outside_mesh).
+      auto same_edge = [&](Candidate& c) __attribute__((always_inline)) {
+        for (const Candidate& o : cand) {
+          if (&o == &c) return false;
+          if (!o.found || o.past < 0 || !(o.edge == c.edge)) continue;
+          if (o.cp.feature.kind == FeatureKind::Face || !(o.distance > 1e-12 * r)) return false;
+          const auto& on = W.piece(wall_piece_[o.entry]).nodes;
+          const auto& cn = W.piece(wall_piece_[c.entry]).nodes;
+          c.cp.point = o.cp.point;
+          c.cp.distance2 = o.cp.distance2;
+          c.cp.feature = o.cp.feature;
+          for (std::size_t q = 0; q < 3; ++q)
+            c.cp.weights[q] = cn[q] == on[0] ? o.cp.weights[0] : cn[q] == on[1] ? o.cp.weights[1]
+                              : cn[q] == on[2] ? o.cp.weights[2] : 0.0;
+          c.distance = o.distance;
+          c.touching = o.touching;
+          c.normal = o.normal;
+          c.side_pending = o.side_pending;
+          return true;
+        }
+        return false;
+      };
       for (Candidate& c : cand) {
         if (!c.pending) continue;
         if (c.past >= 0 && a_face_holds(c.edge, &c, c.faces_before)) continue;  // not touching: cleared below, as it would be dropped
+        c.found = true;
+        if (c.past >= 0 && same_edge(c)) continue;
         closest(c, c.past);
       }
     }

@@ -408,6 +408,29 @@ TEST(ContactHistory, ASharedEdgeContactKeepsItsHistoryWhenItsRowIsReordered) {
   EXPECT_EQ(a->walls().load(1).force, b->walls().load(1).force);
 }
 
+// A sphere over the ridge of two triangles, its centre past the shared edge's line in both planes:
+// each triangle's closest point is the one point of that edge (found once, for the first, and
+// taken by the second), one contact of the analytic overlap r - |x - edge|, its load split evenly.
+TEST(ContactHistory, ASphereOverARidgeTouchesItsEdgeOnceAtTheAnalyticOverlap) {
+  const double y = 0.005, z = 0.09, r = 0.1;  // (past both lines: y < z * 0.2 / 2)
+  Simulation<3> sim = sliding_sphere(Vec3{{0.3, y, z}}, 0.1, false, [](Walls<3>& w) {
+    const NodeId n0 = w.add_node(Vec3{{-1, 0, 0}}), n1 = w.add_node(Vec3{{1, 0, 0}});
+    w.add_piece({n1, w.add_node(Vec3{{0, -2, -0.2}}), n0});
+    w.add_piece({n0, w.add_node(Vec3{{0, 2, -0.2}}), n1});
+  });
+  sim.step();
+  ASSERT_EQ(sim.contacts().stats().wall_contacts, 1u);
+  const double d = std::hypot(y, z), fn = 1.0e6 * (r - d);
+  const auto& a = sim.walls().load(0);
+  const auto& b = sim.walls().load(1);
+  EXPECT_NEAR(a.normal_force + b.normal_force, fn, 1e-9 * fn);
+  EXPECT_EQ(a.normal_force, b.normal_force);
+  EXPECT_DOUBLE_EQ(a.contacts, 0.5);
+  // The normal force on the pieces along the centre's offset from the edge (towards -y, -z).
+  EXPECT_NEAR(a.force[2] + b.force[2], -fn * z / d, 1e-6 * fn);
+  EXPECT_NEAR(a.force[1] + b.force[1], -fn * y / d, 1e-6 * fn);
+}
+
 /// A slab of overlapping spheres (cell layers of some 5,000), a few steps at `threads`; the
 /// state by identity, and the pass's lead.
 std::pair<std::vector<double>, std::size_t> slab_steps(int threads, bool lead) {
