@@ -2292,13 +2292,6 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       }
     }
     if constexpr (Dim == 3) {
-      // A triangle whose plane the centre projects past one edge's line only (one weight below
-      // zero by more than roundoff, two above) is closest to that edge, at a point of it or at
-      // one of its two nodes. If a touching face contact's triangle holds the edge, the
-      // contact would be dropped below whatever the point: its closest point is not needed
-      // (the membrane's usual case: a particle on one face near its neighbour's edge). One that
-      // is not held is closest to that edge: its closest point from that edge's tests only.
-      // (Only the faces applied after it and the face candidates can hold its edge.)
       // Two triangles past the line of the edge they share (a particle over the edge, beside both
       // faces): the closest point of each is that edge's to the centre, one point. Found for the
       // first, taken by the second (its weights by node; the side is each one's, outside_mesh).
@@ -2323,6 +2316,14 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         }
         return false;
       };
+      // A triangle whose plane the centre projects past one edge's line only (one weight below
+      // zero by more than roundoff, two above) is closest to that edge, at a point of it or at
+      // one of its two nodes. If a touching face contact's triangle holds the edge, the
+      // contact would be dropped below whatever the point: its closest point is not needed
+      // (the membrane's usual case: a particle on one face near its neighbour's edge). One that
+      // is not held is closest to that edge: its closest point from that edge's tests only.
+      // (Only the faces applied after it and the face candidates can hold its edge.) Of two
+      // past the same edge, the second takes the first's point (same_edge).
       for (Candidate& c : cand) {
         if (!c.pending) continue;
         if (c.past >= 0 && a_face_holds(c.edge, &c, c.faces_before)) continue;  // not touching: cleared below, as it would be dropped
