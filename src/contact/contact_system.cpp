@@ -2224,9 +2224,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           }
         }
       }
-      const PieceKind kind = W.piece(p).kind;
       if constexpr (Dim == 3) {
-        if (kind == PieceKind::Triangle && face_[p].valid()) {
+        // A valid plane is an active triangle's (Walls::face_planes): the piece's kind is not read
+        // first (one load less ahead of the branch; in-process A/B, late 3D window: wall rows
+        // -1.1% WRA, -1.2% WSA, against -0.1% with both ways the same).
+        if (face_[p].valid()) {
           const FacePlane& f = face_[p];  // this pass's plane of the triangle
           const double height = f.height(x);  // of the centre above it, > 0 outside
           if (f.beyond(height, r)) {
@@ -2276,6 +2278,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           continue;
         }
       }
+      const PieceKind kind = W.piece(p).kind;
       Candidate& c = cand.emplace_back();
       c.entry = e;
       if (kind == PieceKind::Plane) {
