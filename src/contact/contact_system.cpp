@@ -5,6 +5,7 @@
 #include "core/simd.hpp"
 
 #include <algorithm>
+#include <numeric>
 #include <thread>
 #include <chrono>
 #include <cmath>
@@ -616,6 +617,17 @@ void ContactSystem<Dim>::recertify(const ParticleStore<Dim>& particles, Walls<Di
   walls.reset_certificates();
 }
 
+namespace {
+/// v[base + k] = v[base + order[k]] for k < order.size() (a row's entries reordered).
+template <class Vector>
+void permute_row(Vector& v, std::size_t base, const std::vector<std::uint32_t>& order) {
+  thread_local std::vector<typename Vector::value_type> moved;
+  moved.clear();
+  for (const std::uint32_t k : order) moved.push_back(v[base + k]);
+  std::copy(moved.begin(), moved.end(), v.begin() + static_cast<std::ptrdiff_t>(base));
+}
+}  // namespace
+
 template <int Dim>
 template <class Nearest>
 void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Nearest&& nearest) {
@@ -638,6 +650,25 @@ void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Nearest&
     least = std::min(least, wall_gap_[e]);
   }
   row.min_gap = least;
+  // The entries in order of their gaps (the others', -inf, first; ties as they were), so that
+  // the pass can end the row at the first entry the walls' motion cannot close (wall_rows).
+  const std::uint32_t m = row.last - row.first;
+  row_order_.resize(m);
+  std::iota(row_order_.begin(), row_order_.end(), 0u);
+  const double* gap = wall_gap_.data() + row.first;
+  std::stable_sort(row_order_.begin(), row_order_.end(), [&](std::uint32_t a, std::uint32_t b) { return gap[a] < gap[b]; });
+  if (!std::is_sorted(gap, gap + m)) {
+    permute_row(wall_piece_, row.first, row_order_);
+    permute_row(wall_hist_, row.first, row_order_);
+    permute_row(wall_fn_, row.first, row_order_);
+    permute_row(wall_point_, row.first, row_order_);
+    permute_row(wall_gap_, row.first, row_order_);
+    permute_row(wall_held_, row.first, row_order_);
+    permute_row(row_face_, 0, row_order_);
+  }
+  row.live_end = row.first;
+  for (std::uint32_t e = row.first; e < row.last; ++e)
+    if (wall_fn_[e] != 0.0) row.live_end = e + 1;
   certify_held(row, walls, row_face_.data());
 }
 
@@ -2003,6 +2034,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
   thread_local std::vector<Candidate> cand;
   thread_local std::vector<std::array<NodeId, 3>> faces_now;  // the nodes of a row's face contacts applied as found (3D), see below
   PassStats s = st;
+  std::uint32_t touch_end = 0;  // past the row's last entry that touches (WallRow::live_end)
   // The contact of row i with entry e: force, moment, history, loads (split `shares` ways
   // among p and the pieces that merged into it). Inlined: called, its arguments went through
   // memory (in-process A/B, 3D presets: wall rows -6%, rigid and WRA alike).
@@ -2023,6 +2055,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     P.moment[i] += cross(ri, f.force) + f.rolling_moment;
     wall_fn_[e] = f.normal_force > 0.0 ? f.normal_force : 1e-300;
     wall_point_[e] = x + ri;
+    touch_end = std::max(touch_end, e + 1);
     ++s.contacts;
     s.sliding += f.sliding ? 1 : 0;
     auto add_load = [&](PieceId piece) __attribute__((always_inline)) {
@@ -2119,6 +2152,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
     if (const double g = it->min_gap - slack - moved_most; !it->live && g > 0.0 && g * g > moved2) continue;
     const std::size_t contacts_before = s.contacts;
+    touch_end = b;
     cand.clear();
     faces_now.clear();
     // A touching candidate whose centre is outside the mesh: pushed back in.
@@ -2208,8 +2242,11 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
         __builtin_prefetch(ahead);
         __builtin_prefetch(ahead + 64);
       }
-      if (const double g = wall_gap_[e] - slack - (piece_moved ? piece_moved[p] : moved_most);
-          g > 0.0 && g * g > moved2) {
+      const double gap = wall_gap_[e];
+      // The entries are in order of their gaps (certify): past the last with a history, the
+      // first that the walls that moved most cannot have closed ends the row.
+      if (const double g = gap - slack - moved_most; e >= it->live_end && g > 0.0 && g * g > moved2) break;
+      if (const double g = gap - slack - (piece_moved ? piece_moved[p] : moved_most); g > 0.0 && g * g > moved2) {
         clear(e);
         continue;
       }
@@ -2411,6 +2448,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
       });
     }
     it->live = s.contacts != contacts_before;  // (every entry that does not touch was cleared)
+    it->live_end = touch_end;
   }
   st = s;
 }

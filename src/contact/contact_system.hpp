@@ -450,6 +450,10 @@ class ContactSystem {
     // Meshed: some entry touched when the pass last evaluated the row (its history not yet
     // cleared): the row is not skipped whole however large its gaps.
     bool live = false;
+    // Meshed: past the last entry with a history (the entries are in order of their gaps,
+    // certify()): from there on the first entry that the walls' largest motion cannot close
+    // ends the row in the pass.
+    std::uint32_t live_end = 0;
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
 
@@ -517,14 +521,17 @@ class ContactSystem {
     PieceId piece = 0;
     double distance2 = 0.0;
     bool face = false;  // a triangle (segment) whose closest point to the centre is in its face
-    /// A row's order: its face entries first, then the rest, each by piece (wall_rows: the face
-    /// contacts come first, and an entry past an edge that one of them holds is cleared at once).
+    /// A row's order at the build: its face entries first, then the rest, each by piece; a
+    /// meshed row is then put in order of its gaps (certify(), which keeps the face a particle
+    /// rests on first: wall_rows clears an entry past an edge that a face contact applied before
+    /// it holds at once, and ends the row where no wall can have closed the gaps that follow).
     std::uint64_t order() const { return (std::uint64_t{face ? 0u : 1u} << 32) | piece; }
   };
   std::vector<std::pair<std::uint32_t, NearPiece>> near_;      // particle-wall candidates
   std::vector<std::vector<std::pair<std::uint32_t, NearPiece>>> near_by_thread_;  // their parts, per thread
   std::vector<NearPiece> near_rows_;                           // the candidates row by row
   std::vector<std::uint8_t> row_face_;                         // certify(): its row's face flags
+  std::vector<std::uint32_t> row_order_;                       // certify(): its row's entries by gap
   std::vector<double> sort_scratch_;                         // sort_slots(): one array before
 
   // The plane of each triangle piece in this force pass (Walls::face_planes(), by piece; 3D):

@@ -598,5 +598,39 @@ TEST(MeshContacts, ASphereBroughtWithinReachBetweenRebuildsByTheNodesItsMotionOr
   EXPECT_NEAR(overlap_force(Move::Growth), 0.05, 1e-9);
 }
 
+TEST(MeshContacts, ARowInOrderOfGapsEndsOnlyWhereNoWallCanHaveClosedTheRest) {
+  // A meshed row's entries are in order of their gaps, and the pass ends the row at the first
+  // entry past the last one with a history that the mesh's largest motion cannot have closed.
+  // Here the first entry touches (the floor, 0.2 skin deep) and the second had a gap of 0.4
+  // skin at the build (a wall beside the sphere); the wall's nodes then close it by 0.45 skin,
+  // within the skin: the row must go on to the wall, which touches by 0.05 skin.
+  Simulation<3> sim{SimulationSettings<3>{}};
+  auto& w = sim.walls();
+  const double r = 0.1, skin = 0.05, x_wall = 0.5 + r + 0.4 * skin;
+  w.add_piece({w.add_node(Vec3{{0, 0, 0}}), w.add_node(Vec3{{0, 2, 0}}), w.add_node(Vec3{{2, 0, 0}})});  // outward -z
+  const NodeId p = w.add_node(Vec3{{x_wall, 0, -1}}), q = w.add_node(Vec3{{x_wall, 2, -1}}),
+               t = w.add_node(Vec3{{x_wall, 0, 2}});
+  w.add_piece({p, q, t});  // outward +x: the sphere at x < x_wall is inside
+  sim.contacts().settings().skin = skin;
+  sim.particles().add(0, Vec3{{0.5, 0.5, r - 0.2 * skin}}, r, 2650.0);
+  sim.initialize();
+  sim.contacts().update(sim.particles(), sim.walls());
+  auto pass = [&] {
+    sim.particles().clear_forces();
+    sim.contacts().compute_forces(sim.particles(), sim.walls(), StepContext{.dt = sim.dt()});
+    return sim.particles().force[0] / (sim.contacts().settings().wall[0].kn * skin);
+  };
+  Vec3 f = pass();
+  EXPECT_EQ(sim.contacts().stats().wall_contacts, 1u);
+  EXPECT_NEAR(f[2], 0.2, 1e-9);
+  EXPECT_NEAR(f[0], 0.0, 1e-12);
+  for (NodeId n : {p, q, t}) w.set_node_position(n, w.node_position(n) - Vec3{{0.45 * skin, 0, 0}});
+  EXPECT_FALSE(sim.contacts().needs_rebuild(sim.particles(), sim.walls()));
+  f = pass();
+  EXPECT_EQ(sim.contacts().stats().wall_contacts, 2u);
+  EXPECT_NEAR(f[2], 0.2, 1e-9);
+  EXPECT_NEAR(f[0], -0.05, 1e-9);
+}
+
 }  // namespace
 }  // namespace flexdem

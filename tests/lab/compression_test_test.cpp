@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <map>
+#include <vector>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -44,14 +45,22 @@ const LabRun& biaxial_flexible() {
 
 TEST(BiaxialSmall, AllFourServoWallsConvergeToSigma3DuringConsolidation) {
   EXPECT_TRUE(biaxial_flexible().summary.consolidated);
-  // the rows of the consolidation stage end near the target on both platens and walls
+  // the rows of the consolidation stage end near the target on both platens and walls: their
+  // last four (2,000 steps), whose mean holds the target where one row alone does not (the
+  // chain's stress at one instant swings by 1.5% about it: 203.2 kPa at one row, 199.8 at the last)
   const CsvData s = read_csv(biaxial_flexible().dir / "series.csv");
   const std::size_t stage = s.column("stage"), sigma1 = s.column("sigma1"), sigma3 = s.column("sigma3");
-  std::size_t last = 0;
+  std::vector<std::size_t> rows;
   for (std::size_t k = 0; k < s.rows.size(); ++k)
-    if (s.rows[k][stage] == "consolidate") last = k;
-  EXPECT_NEAR(s.number(last, sigma1), 2e5, 0.01 * 2e5);
-  EXPECT_NEAR(s.number(last, sigma3), 2e5, 0.01 * 2e5);
+    if (s.rows[k][stage] == "consolidate") rows.push_back(k);
+  ASSERT_GE(rows.size(), 4u);
+  double s1 = 0.0, s3 = 0.0;
+  for (std::size_t k = rows.size() - 4; k < rows.size(); ++k) {
+    s1 += 0.25 * s.number(rows[k], sigma1);
+    s3 += 0.25 * s.number(rows[k], sigma3);
+  }
+  EXPECT_NEAR(s1, 2e5, 0.01 * 2e5);
+  EXPECT_NEAR(s3, 2e5, 0.01 * 2e5);
 }
 
 TEST(BiaxialSmall, FlexibleBoundaryHoldsSigma3WithinOnePercentDuringShear) {

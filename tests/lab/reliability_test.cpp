@@ -112,16 +112,27 @@ TEST_F(KillAndResume, AResumedRunTimesTheWholeShearNotOnlyWhatItRanItself) {
   // Stopped with a checkpoint after about 80% of the shear, then resumed: the summary's times
   // per 10k steps are those of the whole shear (the stopped run's part in the checkpoint). They
   // were the resumed part's time alone over all the shear's steps (here 6% of the figure).
-  const auto whole = read_flat_json(dir("whole") / "summary.json");
+  // Without patched lists (both runs): the stop waits for a full rebuild, which then comes
+  // within some hundred steps; with them, patches may carry the lists from the stop to the end
+  // of the shear, and the run then ends without stopping.
+  const fs::path reference = dir("whole-unpatched");
+  ASSERT_EQ(flexdem(short_run(reference, {"--set", "run.checkpoint_steps=0", "--set", "run.checkpoint_seconds=0", "--set",
+                                          "run.patch_lists=false"}),
+                    dir("whole-unpatched.out")),
+            0)
+      << slurp(dir("whole-unpatched.out"));
+  const auto whole = read_flat_json(reference / "summary.json");
   const double steps = std::stod(whole.at("steps")), shear = std::stod(whole.at("shear_steps"));
   const auto stop = static_cast<long long>(steps - 0.2 * shear);
   const fs::path d = dir("stopped");
-  ASSERT_EQ(flexdem(short_run(d, {"--set", "run.stop_after_steps=" + std::to_string(stop)}), dir("stopped.out")), 0)
+  ASSERT_EQ(flexdem(short_run(d, {"--set", "run.stop_after_steps=" + std::to_string(stop), "--set", "run.patch_lists=false"}),
+                    dir("stopped.out")),
+            0)
       << slurp(dir("stopped.out"));
   ASSERT_FALSE(fs::exists(d / "summary.json")) << "the run did not stop";
   ASSERT_EQ(flexdem({"resume", d.string(), "-q", "--no-plot"}, dir("stopped.resume.out")), 0)
       << slurp(dir("stopped.resume.out"));
-  EXPECT_EQ(results(d), results(dir("whole")));
+  EXPECT_EQ(results(d), results(reference));
   const auto resumed = read_flat_json(d / "summary.json");
   auto pair_seconds = [](const auto& j) {
     return std::stod(j.at("pair_seconds_per_10k_steps")) * std::stod(j.at("shear_steps")) / 1e4;
