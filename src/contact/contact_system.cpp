@@ -653,11 +653,11 @@ void ContactSystem<Dim>::certify(WallRow& row, const Walls<Dim>& walls, Nearest&
   // The entries in order of their gaps (the others', -inf, first; ties as they were), so that
   // the pass can end the row at the first entry the walls' motion cannot close (wall_rows).
   const std::uint32_t m = row.last - row.first;
-  row_order_.resize(m);
-  std::iota(row_order_.begin(), row_order_.end(), 0u);
   const double* gap = wall_gap_.data() + row.first;
-  std::stable_sort(row_order_.begin(), row_order_.end(), [&](std::uint32_t a, std::uint32_t b) { return gap[a] < gap[b]; });
   if (!std::is_sorted(gap, gap + m)) {
+    row_order_.resize(m);
+    std::iota(row_order_.begin(), row_order_.end(), 0u);
+    std::stable_sort(row_order_.begin(), row_order_.end(), [&](std::uint32_t a, std::uint32_t b) { return gap[a] < gap[b]; });
     permute_row(wall_piece_, row.first, row_order_);
     permute_row(wall_hist_, row.first, row_order_);
     permute_row(wall_fn_, row.first, row_order_);
