@@ -321,7 +321,12 @@ class ContactSystem {
   PassTimes force_pass(ParticleStore<Dim>& particles, Walls<Dim>& walls, const StepContext& ctx, bool clear,
                        const IntegratorSettings<Dim>* motion = nullptr, bool check = false);
   void sort_slots(ParticleStore<Dim>& particles);
-  static constexpr std::size_t kFusedRows = 512;  // rows per block of the pair and wall passes (force_pass)
+  // Rows per block of the pair and wall passes (force_pass, one thread). In-process A/B against
+  // 512, late 3D window (steps alternating in pairs): the step -0.75% rigid, -1.0% to -1.1% WRA,
+  // -1.15% WSA (the membrane's rows -1.8% to -3.8%: its planes, loads and code are read again
+  // after each block of pairs); 2D -0.2%. 2,048 and 8,192 gave less; 16,384 made the rigid
+  // cylinder's rows 3% dearer (a block's particles no longer in the 1 MB L2).
+  static constexpr std::size_t kFusedRows = 4096;
   /// Pairs of rows `rows`; a partner outside `own` (the thread's block) goes to the halo.
   /// Deferred: the forces and moments are not applied but stored in `out`, for the owner of
   /// the rows to apply with apply_stolen().
