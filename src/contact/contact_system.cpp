@@ -2150,8 +2150,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
     // histories were cleared when the gaps were found, certify(), or when the row was last
     // evaluated: a row that touched then is evaluated once more, which clears them).
     const double moved2 = norm2(x - it->x0), slack = (r - it->r0) + 1e-9 * r;
-    if (const double g = it->min_gap - slack - moved_most; !it->live && g > 0.0 && g * g > moved2) continue;
-    const std::size_t contacts_before = s.contacts;
+    if (const double g = it->min_gap - slack - moved_most; it->live_end == b && g > 0.0 && g * g > moved2) continue;
     touch_end = b;
     cand.clear();
     faces_now.clear();
@@ -2447,8 +2446,7 @@ void ContactSystem<Dim>::wall_rows(ParticleStore<Dim>& P, Walls<Dim>& W, double 
           if (cand[o].owner == static_cast<int>(a)) add_load(wall_piece_[cand[o].entry]);
       });
     }
-    it->live = s.contacts != contacts_before;  // (every entry that does not touch was cleared)
-    it->live_end = touch_end;
+    it->live_end = touch_end;  // (every entry that does not touch was cleared)
   }
   st = s;
 }

@@ -452,12 +452,10 @@ class ContactSystem {
     // Meshed: the least wall_gap_ of the row's entries (-inf with an entry of another kind):
     // while the centre, its growth and the walls' motion have not used it up, no entry touches.
     double min_gap = -std::numeric_limits<double>::infinity();
-    // Meshed: some entry touched when the pass last evaluated the row (its history not yet
-    // cleared): the row is not skipped whole however large its gaps.
-    bool live = false;
     // Meshed: past the last entry with a history (the entries are in order of their gaps,
     // certify()): from there on the first entry that the walls' largest motion cannot close
-    // ends the row in the pass.
+    // ends the row in the pass. Past `first`: some entry holds a history (it touched when the
+    // pass last evaluated the row), and the row is not skipped whole however large its gaps.
     std::uint32_t live_end = 0;
   };
   std::vector<WallRow> wall_rows_;  // ascending slots (read in order: no miss on wall_start_)
